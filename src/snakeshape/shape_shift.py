@@ -1,0 +1,213 @@
+"""Shape shift control (paper Sect. 3.1, Eq. 3-5) and head-motion propagation.
+
+* :func:`joint_angles` evaluates Eq. 3-4 on any curvature source, exactly for
+  piecewise-constant and analytic pieces.
+* :func:`wheel_speed_factors` gives the Eq. 5 factors ``1 ∓ l_w κ_y(s_j)``.
+* :class:`ShapeShift` is the propagation loop of METHOD §3: each control period
+  the operator gives ``v_c`` and the head curvature; ``s_h`` advances, the command
+  is written onto the curve behind the head, and the body slides along it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .curve import CurvatureSource, roll_curvature
+from .errors import SnakeshapeError, require_finite, require_positive
+from .robot import RobotParams
+from .track import CurvatureTrack
+
+
+def joint_arclengths(robot: RobotParams, s_head: float) -> np.ndarray:
+    """``s_i = s_h - i l`` for joints i = 1..2n-1."""
+    return s_head - robot.link_length * np.arange(1, robot.n_joints + 1)
+
+
+def joint_angles(source: CurvatureSource, robot: RobotParams, s_head: float) -> np.ndarray:
+    """Eq. 3-4: ψ_i = -∫_{s_i-l}^{s_i+l} f_κ(s, i) ds (κ_y odd i, κ_p even i).
+
+    Returns the raw angles; see :func:`saturate` for the limits.
+    """
+    require_finite("s_head", s_head)
+    s = joint_arclengths(robot, s_head)
+    l = robot.link_length
+    iy, ip = source.window_integrals(s - l, s + l)
+    psi = -ip
+    psi[0::2] = -iy[0::2]
+    return psi
+
+
+def saturate(robot: RobotParams, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Clip to the joint limits. Returns (clipped angles, mask of clipped joints)."""
+    lim = robot.joint_limits
+    over = np.abs(psi) > lim
+    return np.clip(psi, -lim, lim), over
+
+
+def wheel_arclengths(robot: RobotParams, s_head: float) -> np.ndarray:
+    """Arc length of active wheels 1..n (wheel j at joint 2j, wheel n at the tail)."""
+    return s_head - 2.0 * robot.link_length * np.arange(1, robot.n_wheels + 1)
+
+
+def wheel_yaw_curvature(source: CurvatureSource, robot: RobotParams, s_head: float) -> np.ndarray:
+    """κ_y at each wheel as the mean over the wheel's window (METHOD §3).
+
+    Wheel j < n: mean over [s_j - 2l, s_j + 2l] (= -(ψ_{2j-1} + ψ_{2j+1})/4l on an
+    Eq. 17 curve); tail wheel: mean over [s_n, s_n + 2l] (= -ψ_{2n-1}/2l). This is
+    κ_y(s_j) of Eq. 5 wherever κ_y is constant around the wheel.
+    """
+    l = robot.link_length
+    s = wheel_arclengths(robot, s_head)
+    lo = s - 2 * l
+    hi = s + 2 * l
+    lo[-1] = s[-1]
+    iy, _ = source.window_integrals(lo, hi)
+    return iy / (hi - lo)
+
+
+def wheel_speed_factors(source: CurvatureSource, robot: RobotParams, s_head: float) -> np.ndarray:
+    """Eq. 5 factors, shape ``(n, 2)``: [1 - l_w κ_y(s_j), 1 + l_w κ_y(s_j)] (left, right)."""
+    ky = wheel_yaw_curvature(source, robot, s_head)
+    lw = robot.wheel_offset
+    return np.stack([1.0 - lw * ky, 1.0 + lw * ky], axis=1)
+
+
+def wheel_link_pitch_curvature(
+    source: CurvatureSource, robot: RobotParams, s_head: float
+) -> np.ndarray:
+    """Mean κ_p over the link each wheel is mounted on (link 2j+1; tail wheel: link 2n).
+
+    The link's pitch rate while sliding along the curve is ``v_c`` times this.
+    """
+    l = robot.link_length
+    s = wheel_arclengths(robot, s_head)
+    hi = s.copy()
+    lo = s - l
+    hi[-1] = s[-1] + l
+    lo[-1] = s[-1]
+    _, ip = source.window_integrals(lo, hi)
+    return ip / l
+
+
+def wheel_motor_speeds(
+    robot: RobotParams,
+    rolling_speed: np.ndarray,
+    link_pitch_rate: np.ndarray,
+) -> np.ndarray:
+    """Motor angular speeds [rad/s] from rolling speeds [m/s], shape ``(n, 2)``.
+
+    The motor turns the wheel relative to its link (METHOD §3): rolling speed / r_w
+    minus the link's pitch rate about the axle.
+    """
+    return rolling_speed / robot.wheel_radius - link_pitch_rate[:, None]
+
+
+class ShapeShiftCommand(NamedTuple):
+    """One period of shape shift control.
+
+    Attributes:
+        joint_targets: saturated joint angles (2n-1,) [rad], head to tail.
+        wheel_speeds: motor angular speeds (n, 2) [rad/s], columns left, right.
+        saturated: mask of joints that the curve asked past their limit.
+        s_head: the head's arc length after this period.
+    """
+
+    joint_targets: np.ndarray
+    wheel_speeds: np.ndarray
+    saturated: np.ndarray
+    s_head: float
+
+
+class ShapeShift:
+    """Head-motion propagation along a stored curve (METHOD §3).
+
+    Args:
+        robot: robot parameters.
+        track: the curve under the body; defaults to a straight line.
+        s_head: the head's arc length on ``track``; defaults to its end.
+        dt: control period [s].
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        track: CurvatureTrack | None = None,
+        s_head: float | None = None,
+        dt: float = 0.05,
+    ):
+        self.robot = robot
+        self.dt = require_positive("dt", dt)
+        span = (robot.n_links + 1) * robot.link_length
+        if track is None:
+            track = CurvatureTrack.constant(-span, 0.0)
+        self.track = track
+        self.s_head = track.s_end if s_head is None else float(s_head)
+        require_finite("s_head", self.s_head)
+        self.saturation_count = 0
+        self._span = span
+
+    def reset(self, track: CurvatureTrack, s_head: float) -> None:
+        """Continue on a new curve (e.g. one rebuilt by Eq. 17)."""
+        self.track = track
+        self.s_head = float(s_head)
+
+    def current(self, v_c: float = 0.0) -> ShapeShiftCommand:
+        """The command for the current ``s_h`` at head speed ``v_c`` (no advance)."""
+        psi_raw = joint_angles(self.track, self.robot, self.s_head)
+        psi, over = saturate(self.robot, psi_raw)
+        roll = wheel_speed_factors(self.track, self.robot, self.s_head) * v_c
+        pitch_rate = wheel_link_pitch_curvature(self.track, self.robot, self.s_head) * v_c
+        speeds = wheel_motor_speeds(self.robot, roll, pitch_rate)
+        return ShapeShiftCommand(psi, speeds, over, self.s_head)
+
+    def step(
+        self,
+        v_c: float,
+        kappa_y: float = 0.0,
+        kappa_p: float = 0.0,
+        roll: float = 0.0,
+    ) -> ShapeShiftCommand:
+        """Advance one period with the operator's head command.
+
+        Args:
+            v_c: head speed along the curve [m/s] (negative drives backward).
+            kappa_y, kappa_p: curvature at the head [1/m], before rolling.
+            roll: rolling angle θ of Eq. 2 [rad] applied to the head command.
+        """
+        for name, v in (("v_c", v_c), ("kappa_y", kappa_y), ("kappa_p", kappa_p), ("roll", roll)):
+            if not math.isfinite(v):
+                raise SnakeshapeError(f"{name} must be finite, got {v}")
+        ky, kp = roll_curvature(kappa_y, kappa_p, roll)
+        s_old = self.s_head
+        s_new = s_old + v_c * self.dt
+        if s_new > self.track.s_end:
+            if self.track.s_end > s_old:
+                self.track.truncate_after(s_old)
+            self.track.write_head(s_new, float(ky), float(kp))
+        self.s_head = s_new
+        self.track.drop_before(s_new - self._span)
+        cmd = self.current(v_c)
+        self.saturation_count += int(cmd.saturated.sum())
+        return cmd
+
+
+def limit_curvature_report(robot: RobotParams) -> dict[str, float]:
+    """Largest constant curvatures the joint limits allow (ψ_lim / 2l)."""
+    return {
+        "max_kappa_y_per_m": robot.max_yaw_curvature,
+        "max_kappa_p_per_m": robot.max_pitch_curvature,
+    }
+
+
+def check_command(robot: RobotParams, joint_targets: ArrayLike) -> np.ndarray:
+    """Refuse a joint command with NaN/inf or past the limits (a last safety net)."""
+    q = np.asarray(joint_targets, dtype=float)
+    if q.shape != (robot.n_joints,) or not np.all(np.isfinite(q)):
+        raise SnakeshapeError(f"joint command must be {robot.n_joints} finite angles")
+    if np.any(np.abs(q) > robot.joint_limits + 1e-12):
+        raise SnakeshapeError("joint command exceeds the joint limits")
+    return q

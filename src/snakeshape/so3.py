@@ -1,0 +1,73 @@
+"""Small SO(3) helpers written for speed on 3-vectors (no ``np.cross`` in hot code)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix ``[w]x`` with ``[w]x v = w x v``."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two ``(..., 3)`` arrays (cheaper than ``np.cross``)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def rot_x(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def exp_so3(phi: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula ``exp([phi]x)``."""
+    th = math.sqrt(float(phi @ phi))
+    K = skew(phi)
+    if th < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + (math.sin(th) / th) * K + ((1.0 - math.cos(th)) / th**2) * K @ K
+
+
+def left_jacobian_so3(phi: np.ndarray) -> np.ndarray:
+    """``∫_0^1 exp(t [phi]x) dt``: maps a body-frame step to the chord of a constant-twist arc."""
+    th = math.sqrt(float(phi @ phi))
+    K = skew(phi)
+    if th < 1e-5:
+        return np.eye(3) + 0.5 * K + (1.0 / 6.0) * K @ K
+    return np.eye(3) + ((1.0 - math.cos(th)) / th**2) * K + ((th - math.sin(th)) / th**3) * K @ K
+
+
+def log_so3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector ``log(R)^∨`` (angle in [0, π]), robust near 0 and π."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    c = max(-1.0, min(1.0, 0.5 * (tr - 1.0)))
+    th = math.acos(c)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if th < 1e-6:
+        return 0.5 * v
+    if math.pi - th < 1e-4:
+        # near π: axis from the symmetric part, sign from the skew part
+        B = 0.5 * (R + R.T) - c * np.eye(3)
+        i = int(np.argmax(np.diag(B)))
+        axis = B[:, i] / math.sqrt(max(B[i, i], 1e-300))
+        if axis @ v < 0.0:
+            axis = -axis
+        return th * axis
+    return (th / (2.0 * math.sin(th))) * v
