@@ -8,10 +8,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .robot import RobotParams  # noqa: E402
+from .robot import RobotParams
 
 plt.rcParams.update({"figure.dpi": 120, "savefig.dpi": 150, "font.size": 9})
 
