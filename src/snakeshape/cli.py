@@ -52,6 +52,43 @@ def _cmd_curve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_preview(args: argparse.Namespace) -> int:
+    from .io import prepare_out, write_json
+    from .plots import body_before_after_figure, error_figure, joint_limits_figure, v2_dc_figure
+    from .preview import preview
+    from .robot import forward_kinematics
+    from .specs import load_preview_spec
+
+    spec = load_preview_spec(args.spec)
+    out = prepare_out(args.out)
+    res = preview(
+        spec.robot, spec.initial_joint_angles, spec.part, spec.settings, spec.duration, spec.period
+    )
+    m = res.metrics()
+    m["spec"] = str(args.spec)
+    m["deforming_wheels"] = [spec.part.front_wheel, spec.part.rear_wheel]
+    m["deforming_joints"] = [spec.part.first_joint, spec.part.last_joint]
+    m["final_joint_angles_rad"] = res.psi[-1]
+    write_json(out / "metrics.json", m)
+    t = np.r_[res.t, res.t[-1] + spec.period]
+    error_figure(out / "fig9b_error.png", res.t, res.error, "control-point error $e_w$")
+    v2_dc_figure(out / "fig9c_v2_dc.png", res.t, res.V2, res.d_c)
+    joint_limits_figure(
+        out / "joint_angles.png", spec.robot, t, res.psi,
+        range(spec.part.first_joint, spec.part.last_joint + 1),
+    )  # fmt: skip
+    before = forward_kinematics(spec.robot, res.psi[0]).points
+    after = forward_kinematics(spec.robot, res.psi[-1]).points
+    body_before_after_figure(out / "body_3d.png", before, after)
+    flags = [k for k, v in m["flags"].items() if v]
+    print(
+        f"max |e_p| {m['max_position_error_m']:.2e} m, d_c {m['d_c_initial_m']:.3f} -> "
+        f"{m['d_c_at_T_m']:.3f} m at T, joint ratio {m['max_joint_ratio']:.2f}, "
+        f"flags: {', '.join(flags) or 'none'} -> {out}/metrics.json"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="snakeshape",
@@ -62,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("spec", help="curve spec TOML (see README)")
     c.add_argument("--out", required=True, help="output folder")
     c.set_defaults(func=_cmd_curve)
+    pv = sub.add_parser("preview", help="kinematic preview of local body shape control")
+    pv.add_argument("spec", help="preview spec TOML (see README)")
+    pv.add_argument("--out", required=True, help="output folder")
+    pv.set_defaults(func=_cmd_preview)
     return p
 
 

@@ -80,3 +80,58 @@ def body_before_after_figure(
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def error_figure(path: Path, t: np.ndarray, error: np.ndarray, title: str = "") -> None:
+    """Fig. 9(b): components of e_w = w_d - w over time."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
+    for i, lab in enumerate(["$e_1$ (x)", "$e_2$ (y)", "$e_3$ (z)"]):
+        a1.plot(t, error[:, i] * 1e3, label=lab)
+    for i, lab in enumerate(["$e_4$", "$e_5$", "$e_6$"]):
+        a2.plot(t, error[:, 3 + i] * 1e3, label=lab)
+    a1.set_ylabel("position error [mm]")
+    a2.set_ylabel("orientation error [mrad]\n(rotation vector)")
+    a2.set_xlabel("time [s]")
+    a1.legend(ncol=3, fontsize=7)
+    a2.legend(ncol=3, fontsize=7)
+    a1.grid(alpha=0.3)
+    a2.grid(alpha=0.3)
+    if title:
+        a1.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def v2_dc_figure(path: Path, t: np.ndarray, v2: np.ndarray, d_c: np.ndarray) -> None:
+    """Fig. 9(c): V2 and d_c over time."""
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    ax.semilogy(t, v2, color="tab:blue")
+    ax.set_ylabel("$V_2 = 1/\\det(JJ^T)$", color="tab:blue")
+    ax.set_xlabel("time [s]")
+    ax2 = ax.twinx()
+    ax2.plot(t, d_c, color="tab:red")
+    ax2.set_ylabel("$d_c$ [m]", color="tab:red")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def joint_limits_figure(
+    path: Path, robot: RobotParams, t: np.ndarray, psi: np.ndarray, joints: Sequence[int]
+) -> None:
+    """Joint angles of ``joints`` (1-based) over time against their limits."""
+    fig, ax = plt.subplots(figsize=(6, 3.4))
+    lim = robot.joint_limits
+    for j in joints:
+        ax.plot(t, psi[:, j - 1] / lim[j - 1], label=f"ψ{j}")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8)
+    ax.axhline(-1.0, color="k", ls="--", lw=0.8)
+    ax.set_ylabel("ψ / limit")
+    ax.set_xlabel("time [s]")
+    ax.legend(ncol=5, fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -94,3 +94,128 @@ def load_curve_spec(path: str | Path) -> CurveSpec:
         return curve_spec_from_dict(data)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+# ------------------------------------------------------------------ preview
+@dataclass(frozen=True)
+class PreviewSpec:
+    """Everything ``snakeshape preview`` needs (schema in the README)."""
+
+    robot: RobotParams
+    initial_joint_angles: Any  # np.ndarray (2n-1,)
+    part: Any  # DeformingPart
+    settings: Any  # LocalSettings
+    duration: float
+    period: float
+
+
+def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> Any:
+    """A full list of 2n-1 angles, or a table ``{joint number = angle}`` (others 0)."""
+    import numpy as np
+
+    if isinstance(value, list):
+        if len(value) != robot.n_joints:
+            raise ConfigError(f"{where} must list {robot.n_joints} angles, got {len(value)}")
+        arr = np.array([_number({"v": v}, "v", f"{where}[{i}]") for i, v in enumerate(value)])
+    elif isinstance(value, dict):
+        arr = np.zeros(robot.n_joints)
+        for k in value:
+            if not (isinstance(k, str) and k.isdigit() and 1 <= int(k) <= robot.n_joints):
+                raise ConfigError(
+                    f"{where}: joint key {k!r} must be a number in 1..{robot.n_joints}"
+                )
+            arr[int(k) - 1] = _number(value, k, where)
+    else:
+        raise ConfigError(f"{where} must be a list of angles or a table of joint = angle")
+    lim = robot.joint_limits
+    bad = np.flatnonzero(np.abs(arr) > lim)
+    if bad.size:
+        j = int(bad[0])
+        raise ConfigError(
+            f"{where}: joint {j + 1} = {arr[j]:.3f} rad is outside its limit ±{lim[j]:.3f}"
+        )
+    return arr
+
+
+def local_settings_from_table(table: Any, where: str = "local") -> Any:
+    from .evaluation import EvaluationWeights
+    from .local_control import LocalSettings
+
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{where}] must be a table")
+    allowed = {"target_point", "gain", "k_v", "weights", "psi_th", "T", "sigma_eps",
+               "damping_max", "safety_band", "switch_back_after"}  # fmt: skip
+    check_keys(table, allowed, f"[{where}]")
+    kw: dict[str, Any] = {}
+    for key in ("k_v", "T", "sigma_eps", "damping_max", "safety_band", "switch_back_after"):
+        if key in table:
+            kw[key] = _number(table, key, where)
+    if "gain" in table:
+        g = table["gain"]
+        kw["gain"] = tuple(g) if isinstance(g, list) else g
+    if "target_point" in table:
+        tp = table["target_point"]
+        if not isinstance(tp, list) or len(tp) != 3:
+            raise ConfigError(f"{where}.target_point must be [x, y, z] in metres, got {tp!r}")
+        kw["target_point"] = tuple(_number({"v": v}, "v", f"{where}.target_point") for v in tp)
+    w = table.get("weights", [1.5, 0.0, 2.0])
+    if not isinstance(w, list) or len(w) != 3:
+        raise ConfigError(f"{where}.weights must be [a1, a2, a3], got {w!r}")
+    try:
+        kw["weights"] = EvaluationWeights(
+            *(float(x) for x in w), psi_th=_number(table, "psi_th", where, 0.5)
+        )
+        return LocalSettings(**kw)
+    except (SnakeshapeError, TypeError, ValueError) as exc:
+        raise ConfigError(f"[{where}]: {exc}") from None
+
+
+def part_from_table(table: Any, robot: RobotParams, where: str = "deforming") -> Any:
+    from .deforming import DeformingPart
+
+    if not isinstance(table, dict):
+        raise ConfigError(f"[{where}] must be a table with front_wheel and rear_wheel")
+    check_keys(table, {"front_wheel", "rear_wheel"}, f"[{where}]")
+    for k in ("front_wheel", "rear_wheel"):
+        if k not in table:
+            raise ConfigError(f"[{where}]: missing key '{k}'")
+        if not isinstance(table[k], int) or isinstance(table[k], bool):
+            raise ConfigError(f"[{where}].{k} must be an integer wheel number")
+    try:
+        return DeformingPart(robot, table["front_wheel"], table["rear_wheel"])
+    except SnakeshapeError as exc:
+        raise ConfigError(f"[{where}]: {exc}") from None
+
+
+def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
+    check_keys(
+        data,
+        {"robot", "initial_joint_angles", "deforming", "local", "duration", "period"},
+        "preview spec",
+    )
+    try:
+        robot = robot_from_spec(data.get("robot"))
+    except SnakeshapeError as exc:
+        raise ConfigError(f"robot: {exc}") from None
+    psi0 = joint_vector_from_spec(
+        data.get("initial_joint_angles", {}), robot, "initial_joint_angles"
+    )
+    if "deforming" not in data:
+        raise ConfigError("preview spec: missing [deforming] table")
+    part = part_from_table(data["deforming"], robot)
+    settings = local_settings_from_table(data.get("local", {}))
+    duration = _number(data, "duration", "preview spec", settings.T)
+    period = _number(data, "period", "preview spec", 0.05)
+    if duration <= 0 or period <= 0 or period > duration:
+        raise ConfigError(
+            f"preview spec: need 0 < period ≤ duration, got period={period}, duration={duration}"
+        )
+    return PreviewSpec(robot, psi0, part, settings, duration, period)
+
+
+def load_preview_spec(path: str | Path) -> PreviewSpec:
+    data = load_toml_file(path)
+    try:
+        return preview_spec_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
