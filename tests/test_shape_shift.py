@@ -155,3 +155,19 @@ def test_track_from_curve_matches_curve(robot):
     a = joint_angles(c, robot, 2.5)
     b = joint_angles(tr, robot, 2.5)
     np.testing.assert_allclose(a, b, atol=2e-5)
+
+
+def test_current_matches_standalone_functions(robot):
+    """The one-pass command equals Eq. 3 and Eq. 5 evaluated separately."""
+    from snakeshape.shape_shift import wheel_link_pitch_curvature, wheel_motor_speeds
+
+    ss = ShapeShift(robot, dt=0.05)
+    for k in range(300):
+        ss.step(0.07, 2.0 * math.sin(0.1 * k), 1.5 * math.cos(0.07 * k))
+    v = 0.07
+    cmd = ss.current(v)
+    psi, _ = saturate(robot, joint_angles(ss.track, robot, ss.s_head))
+    np.testing.assert_allclose(cmd.joint_targets, psi, atol=1e-13)
+    roll = wheel_speed_factors(ss.track, robot, ss.s_head) * v
+    pitch = wheel_link_pitch_curvature(ss.track, robot, ss.s_head) * v
+    np.testing.assert_allclose(cmd.wheel_speeds, wheel_motor_speeds(robot, roll, pitch), atol=1e-12)

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .curve import CurvatureSource, roll_curvature
+from .curve import CurvatureSource
 from .errors import SnakeshapeError, require_finite, require_positive
 from .robot import RobotParams
 from .track import CurvatureTrack
@@ -149,19 +149,48 @@ class ShapeShift:
         require_finite("s_head", self.s_head)
         self.saturation_count = 0
         self._span = span
+        self._build_queries()
 
     def reset(self, track: CurvatureTrack, s_head: float) -> None:
         """Continue on a new curve (e.g. one rebuilt by Eq. 17)."""
         self.track = track
         self.s_head = float(s_head)
 
+    def _build_queries(self) -> None:
+        """Offsets (from s_h) of every window edge one period needs, evaluated in one pass."""
+        r, l = self.robot, self.robot.link_length
+        sj = joint_arclengths(r, 0.0)
+        sw = wheel_arclengths(r, 0.0)
+        lo_w, hi_w = sw - 2 * l, sw + 2 * l
+        lo_w[-1] = sw[-1]
+        lo_l, hi_l = sw - l, sw.copy()
+        lo_l[-1], hi_l[-1] = sw[-1], sw[-1] + l
+        self._offsets = np.concatenate([sj - l, sj + l, lo_w, hi_w, lo_l, hi_l])
+        nj, nw = r.n_joints, r.n_wheels
+        self._cuts = np.cumsum([nj, nj, nw, nw, nw])
+        self._w_len = hi_w - lo_w
+        self._yaw = np.arange(nj) % 2 == 0
+        self._query = np.empty_like(self._offsets)
+
     def current(self, v_c: float = 0.0) -> ShapeShiftCommand:
-        """The command for the current ``s_h`` at head speed ``v_c`` (no advance)."""
-        psi_raw = joint_angles(self.track, self.robot, self.s_head)
+        """The command for the current ``s_h`` at head speed ``v_c`` (no advance).
+
+        Joint angles by Eq. 3, wheel rolling speeds by Eq. 5 (window-mean κ_y),
+        motor speeds by :func:`wheel_motor_speeds` with the link pitch rate
+        ``v_c ×`` mean κ_p over the wheel's link.
+        """
+        np.add(self._offsets, self.s_head, out=self._query)
+        fy, fp = self.track.cumulative(self._query)
+        a, b, c, d, e = self._cuts
+        psi_raw = np.where(self._yaw, fy[:a] - fy[a:b], fp[:a] - fp[a:b])
+        ky = (fy[c:d] - fy[b:c]) / self._w_len
+        kp_link = (fp[e:] - fp[d:e]) / self.robot.link_length
         psi, over = saturate(self.robot, psi_raw)
-        roll = wheel_speed_factors(self.track, self.robot, self.s_head) * v_c
-        pitch_rate = wheel_link_pitch_curvature(self.track, self.robot, self.s_head) * v_c
-        speeds = wheel_motor_speeds(self.robot, roll, pitch_rate)
+        lw = self.robot.wheel_offset
+        roll = np.empty((self.robot.n_wheels, 2))
+        roll[:, 0] = (1.0 - lw * ky) * v_c
+        roll[:, 1] = (1.0 + lw * ky) * v_c
+        speeds = wheel_motor_speeds(self.robot, roll, kp_link * v_c)
         return ShapeShiftCommand(psi, speeds, over, self.s_head)
 
     def step(
@@ -181,7 +210,8 @@ class ShapeShift:
         for name, v in (("v_c", v_c), ("kappa_y", kappa_y), ("kappa_p", kappa_p), ("roll", roll)):
             if not math.isfinite(v):
                 raise SnakeshapeError(f"{name} must be finite, got {v}")
-        ky, kp = roll_curvature(kappa_y, kappa_p, roll)
+        c, s = math.cos(roll), math.sin(roll)
+        ky, kp = s * kappa_p + c * kappa_y, c * kappa_p - s * kappa_y  # Eq. 2
         s_old = self.s_head
         s_new = s_old + v_c * self.dt
         if s_new > self.track.s_end:
