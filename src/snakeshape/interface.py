@@ -1,0 +1,82 @@
+"""The robot interface the controller loop talks to (the digital twin or hardware).
+
+A driver implements :class:`RobotInterface`; the loop in
+:mod:`snakeshape.sim.runner` sees only this protocol, never MuJoCo, so the same
+loop drives a real robot whose driver reads its servos and sensors.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+from .robot import RobotParams
+
+
+class Reading(NamedTuple):
+    """One sample of everything a T²-Snake-like robot can measure.
+
+    Attributes:
+        time: seconds since start.
+        joint_angles: (2n-1,) [rad], head to tail.
+        joint_speeds: (2n-1,) [rad/s].
+        wheel_speeds: (n, 2) motor speeds [rad/s] (left, right), relative to the link.
+        wheel_torques: (n, 2) motor torques [N·m].
+        wheel_torque_limit: the motor torque limit [N·m] (saturation reference).
+        belly_forces: (2n,) normal force on the underside of each link [N].
+        imu_acc: head accelerometer (3,) [m/s²]; imu_gyro: (3,) [rad/s];
+        imu_quat: head orientation (w, x, y, z).
+    """
+
+    time: float
+    joint_angles: np.ndarray
+    joint_speeds: np.ndarray
+    wheel_speeds: np.ndarray
+    wheel_torques: np.ndarray
+    wheel_torque_limit: float
+    belly_forces: np.ndarray
+    imu_acc: np.ndarray
+    imu_gyro: np.ndarray
+    imu_quat: np.ndarray
+
+
+@runtime_checkable
+class RobotInterface(Protocol):
+    """What a robot driver provides to the control loop."""
+
+    robot: RobotParams
+    period: float  # control period [s]
+
+    def read(self) -> Reading:
+        """Sample the sensors."""
+        ...
+
+    def send(self, joint_targets: np.ndarray, wheel_speeds: np.ndarray) -> None:
+        """Command joint angles (2n-1,) [rad] and wheel motor speeds (n, 2) [rad/s]."""
+        ...
+
+    def advance(self) -> None:
+        """Let one control period pass (the twin steps physics; hardware waits)."""
+        ...
+
+
+def validate_command(robot: RobotParams, joint_targets: np.ndarray, wheel_speeds: np.ndarray):
+    """Refuse NaN/inf and joint targets past the limits before they reach actuators."""
+    from .errors import SnakeshapeError
+
+    q = np.asarray(joint_targets, dtype=float)
+    w = np.asarray(wheel_speeds, dtype=float)
+    if q.shape != (robot.n_joints,) or w.shape != (robot.n_wheels, 2):
+        raise SnakeshapeError(
+            f"command needs joint_targets ({robot.n_joints},) and wheel_speeds "
+            f"({robot.n_wheels}, 2), got {q.shape} and {w.shape}"
+        )
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+        raise SnakeshapeError("command contains NaN or infinity")
+    if np.any(np.abs(q) > robot.joint_limits + 1e-9):
+        j = int(np.argmax(np.abs(q) - robot.joint_limits))
+        raise SnakeshapeError(
+            f"joint {j + 1} target {q[j]:.3f} rad exceeds its limit ±{robot.joint_limits[j]:.3f}"
+        )
+    return q, w

@@ -1,0 +1,100 @@
+"""Terrains as lists of boxes on a floor (boxes, not height fields: SIMULATION.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SnakeshapeError, require_positive
+
+
+@dataclass(frozen=True)
+class Box:
+    """An axis-aligned box resting on the floor: centre (x, y) and full sizes [m]."""
+
+    x: float
+    y: float
+    length: float  # along x
+    width: float  # along y
+    height: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        for f in ("length", "width", "height"):
+            require_positive(f"box {f}", getattr(self, f))
+        if not (np.isfinite(self.x) and np.isfinite(self.y)):
+            raise SnakeshapeError(f"box position must be finite, got ({self.x}, {self.y})")
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """Floor plus boxes; ``kind`` names the generator for reports."""
+
+    boxes: tuple[Box, ...] = field(default_factory=tuple)
+    kind: str = "flat"
+    friction: float = 1.0
+
+    def height_at(self, x: float, y: float = 0.0) -> float:
+        h = 0.0
+        for b in self.boxes:
+            if abs(x - b.x) <= b.length / 2 and abs(y - b.y) <= b.width / 2:
+                h = max(h, b.height)
+        return h
+
+
+def flat() -> Terrain:
+    return Terrain((), "flat")
+
+
+def single_step(x: float = 0.5, height: float = 0.09, depth: float = 2.0,
+                width: float = 2.0) -> Terrain:  # fmt: skip
+    """A step of ``height`` whose edge is at ``x`` (the robot drives along +x)."""
+    return Terrain((Box(x + depth / 2, 0.0, depth, width, height, "step"),), "step")
+
+
+def belly_box(x: float = 0.0, length: float = 0.06, width: float = 0.30,
+              height: float = 0.06) -> Terrain:  # fmt: skip
+    """An obstacle under the belly (Exp. 4.1)."""
+    return Terrain((Box(x, 0.0, length, width, height, "obstacle"),), "belly-box")
+
+
+def random_step_field(
+    seed: int,
+    x0: float = 0.3,
+    rows: int = 12,
+    cols: int = 7,
+    cell: float = 0.09,
+    step: float = 0.045,
+    max_difference: float = 0.18,
+    max_level: int = 4,
+) -> Terrain:
+    """Random step field of square prisms (paper Sect. 4.2).
+
+    ``rows`` prisms along x starting at ``x0``, ``cols`` across, centred on y = 0;
+    heights are multiples of ``step`` (45 mm), neighbouring differences at most
+    ``max_difference`` (180 mm); not symmetric. Deterministic per ``seed``.
+    """
+    require_positive("cell", cell)
+    require_positive("step", step)
+    if rows < 1 or cols < 1:
+        raise SnakeshapeError(f"rows and cols must be ≥ 1, got {rows}, {cols}")
+    rng = np.random.default_rng(seed)
+    max_jump = int(round(max_difference / step))
+    h = np.zeros((rows, cols), dtype=int)
+    for i in range(rows):
+        for j in range(cols):
+            nbr = [h[i - 1, j]] if i else [0]
+            if j:
+                nbr.append(h[i, j - 1])
+            lo = max(0, max(nbr) - max_jump)
+            hi = min(max_level, min(nbr) + max_jump)
+            h[i, j] = rng.integers(lo, hi + 1) if hi >= lo else lo
+    boxes = []
+    y0 = -(cols - 1) / 2 * cell
+    for i in range(rows):
+        for j in range(cols):
+            if h[i, j] > 0:
+                boxes.append(Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell,
+                                 h[i, j] * step, f"p{i}_{j}"))  # fmt: skip
+    return Terrain(tuple(boxes), f"step-field-{seed}")

@@ -1,0 +1,168 @@
+"""The MuJoCo digital twin: a :class:`~snakeshape.interface.RobotInterface` in physics."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+
+from ..errors import SimulationError
+from ..interface import Reading, validate_command
+from ..robot import RobotParams
+from .model import SimParams, build_mjcf
+from .terrain import Terrain
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise SimulationError(
+            "the digital twin needs MuJoCo: pip install 'snakeshape[sim]'"
+        ) from exc
+    return mujoco
+
+
+class MujocoRobot:
+    """The robot in MuJoCo, driven through the same interface as hardware.
+
+    Args:
+        robot: structural parameters.
+        sim: physical parameters.
+        terrain: the world.
+        head_position, head_yaw: initial pose of the head link.
+        initial_joint_angles: initial shape (default straight).
+        period: control period [s]; physics runs ``period / sim.timestep`` substeps.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        sim: SimParams | None = None,
+        terrain: Terrain | None = None,
+        head_position: tuple[float, float, float] = (0.0, 0.0, 0.06),
+        head_yaw: float = 0.0,
+        initial_joint_angles: np.ndarray | None = None,
+        period: float = 0.05,
+    ):
+        mj = _mujoco()
+        self.robot = robot
+        self.sim = sim or SimParams()
+        self.terrain = terrain or Terrain()
+        self.period = float(period)
+        self.substeps = max(1, int(round(self.period / self.sim.timestep)))
+        self.xml = build_mjcf(robot, self.sim, self.terrain, head_position, head_yaw)
+        self.model = mj.MjModel.from_xml_string(self.xml)
+        self.data = mj.MjData(self.model)
+        self._mj = mj
+        m, n = self.model, robot.n_wheels
+        jid = [
+            mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"j{k}") for k in range(1, robot.n_joints + 1)
+        ]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
+        self._sens = {}
+        for name in ("q", "dq", "wv", "wt", "belly", "acc", "gyro", "quat"):
+            self._sens[name] = []
+        for i in range(m.nsensor):
+            nm = mj.mj_id2name(m, mj.mjtObj.mjOBJ_SENSOR, i)
+            adr, dim = m.sensor_adr[i], m.sensor_dim[i]
+            mt = re.match(r"^([a-z]+?)\d", nm)
+            key = mt.group(1) if mt else nm
+            if key in self._sens:
+                self._sens[key].extend(range(adr, adr + dim))
+        self._sens = {k: np.array(v, dtype=int) for k, v in self._sens.items()}
+        self._nj = robot.n_joints
+        self._n = n
+        body = {mj.mj_id2name(m, mj.mjtObj.mjOBJ_BODY, b): b for b in range(m.nbody)}
+        self.link_body_ids = np.array([body[f"link{k}"] for k in range(1, 2 * n + 1)])
+        self._robot_geoms = np.array(
+            [g for g in range(m.ngeom) if m.geom_contype[g] == 1], dtype=int
+        )
+        self._box_geoms = {
+            mj.mj_id2name(m, mj.mjtObj.mjOBJ_GEOM, g): g
+            for g in range(m.ngeom)
+            if m.geom_contype[g] == 2 and m.geom_type[g] == mj.mjtGeom.mjGEOM_BOX
+        }
+        q0 = (
+            np.zeros(self._nj)
+            if initial_joint_angles is None
+            else np.asarray(initial_joint_angles, dtype=float)
+        )
+        self.data.qpos[self._qadr] = q0
+        self.data.ctrl[: self._nj] = q0
+        mj.mj_forward(self.model, self.data)
+        self._total_mass = float(np.sum(m.body_mass))
+
+    # ------------------------------------------------------------ interface
+    def read(self) -> Reading:
+        s = self.data.sensordata
+        S = self._sens
+        return Reading(
+            time=float(self.data.time),
+            joint_angles=s[S["q"]].copy(),
+            joint_speeds=s[S["dq"]].copy(),
+            wheel_speeds=s[S["wv"]].reshape(self._n, 2).copy(),
+            wheel_torques=s[S["wt"]].reshape(self._n, 2).copy(),
+            wheel_torque_limit=self.sim.wheel_torque,
+            belly_forces=s[S["belly"]].copy(),
+            imu_acc=s[S["acc"]].copy(),
+            imu_gyro=s[S["gyro"]].copy(),
+            imu_quat=s[S["quat"]].copy(),
+        )
+
+    def send(self, joint_targets: np.ndarray, wheel_speeds: np.ndarray) -> None:
+        q, w = validate_command(self.robot, joint_targets, wheel_speeds)
+        self.data.ctrl[: self._nj] = q
+        self.data.ctrl[self._nj :] = w.ravel()
+
+    def advance(self) -> None:
+        self._mj.mj_step(self.model, self.data, nstep=self.substeps)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            raise SimulationError(f"simulation diverged at t = {self.data.time:.3f} s (NaN state)")
+        if np.max(np.abs(self.data.qvel)) > 1e4:
+            raise SimulationError(
+                f"simulation diverged at t = {self.data.time:.3f} s (speed > 1e4)"
+            )
+
+    # ---------------------------------------------- ground truth for reports
+    def com(self) -> np.ndarray:
+        """Whole-robot centre of mass (world) — for metrics only."""
+        return np.array(self.data.subtree_com[self.link_body_ids[0]])
+
+    def joint_points(self) -> np.ndarray:
+        """World positions of the head point, joints and tail point, (2n+1, 3)."""
+        x = self.data.xpos[self.link_body_ids]
+        R = self.data.xmat[self.link_body_ids[-1]].reshape(3, 3)
+        tail = x[-1] - self.robot.link_length * R[:, 0]
+        return np.vstack([x, tail])
+
+    def obstacle_force(self, name: str | None = None) -> float:
+        """Total normal force between the robot and terrain boxes (or one box) [N]."""
+        mj = self._mj
+        m, d = self.model, self.data
+        f6 = np.zeros(6)
+        total = 0.0
+        boxes = set(self._box_geoms.values()) if name is None else {self._box_geoms[name]}
+        rg = set(self._robot_geoms.tolist())
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 in boxes and c.geom2 in rg) or (c.geom2 in boxes and c.geom1 in rg):
+                mj.mj_contactForce(m, d, i, f6)
+                total += abs(f6[0])
+        return total
+
+    def roll_angles(self) -> np.ndarray:
+        """Roll of each link about its own x axis [rad] (0 when upright)."""
+        R = self.data.xmat[self.link_body_ids].reshape(-1, 3, 3)
+        # roll: angle of the link's y axis out of the horizontal plane
+        return np.arcsin(np.clip(R[:, 2, 1], -1, 1))
+
+    @property
+    def weight(self) -> float:
+        return self._total_mass * 9.81
+
+    def settle(self, seconds: float) -> None:
+        """Hold the current command for ``seconds`` (initial settling on the terrain)."""
+        for _ in range(max(0, int(math.ceil(seconds / self.period)))):
+            self.advance()
