@@ -151,9 +151,9 @@ def build_mjcf(
             j = k - 1
             axis = "0 0 1" if j % 2 == 1 else "0 1 0"
             body.append(
-                f'<joint name="j{j}" type="hinge" axis="{axis}" range="{_vec(-lim[j - 1], lim[j - 1])}" '
-                f'limited="true" damping="{_f(sim.joint_damping)}" '
-                f'armature="{_f(sim.joint_armature)}"/>'
+                f'<joint name="j{j}" type="hinge" axis="{axis}" '
+                f'range="{_vec(-lim[j - 1], lim[j - 1])}" limited="true" '
+                f'damping="{_f(sim.joint_damping)}" armature="{_f(sim.joint_armature)}"/>'
             )
         body.append(
             f'<inertial pos="{_vec(-l / 2, 0, 0)}" mass="{_f(sim.link_mass)}" '
@@ -186,7 +186,8 @@ def build_mjcf(
     )
     actuators = "".join(
         f'<position name="servo{j}" joint="j{j}" kp="{_f(sim.joint_kp)}" kv="{_f(sim.joint_kv)}" '
-        f'ctrlrange="{_vec(-lim[j - 1], lim[j - 1])}" forcerange="{_vec(-sim.joint_torque, sim.joint_torque)}"/>'
+        f'ctrlrange="{_vec(-lim[j - 1], lim[j - 1])}" '
+        f'forcerange="{_vec(-sim.joint_torque, sim.joint_torque)}"/>'
         for j in range(1, robot.n_joints + 1)
     ) + "".join(
         f'<velocity name="motor{j}{s}" joint="w{j}{s}" kv="{_f(sim.wheel_kv)}" '

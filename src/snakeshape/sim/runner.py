@@ -44,8 +44,8 @@ class _CsvLog:
     def __init__(self, path: Path, robot):
         nj, n = robot.n_joints, robot.n_wheels
         self.cols = (
-            ["t", "phase", "mode", "com_x", "com_y", "com_z", "tail_x", "obstacle_force_N",
-             "belly_force_N", "d_c_m", "V2"]
+            ["t", "phase", "mode", "com_x", "com_y", "com_z", "distance_m", "tail_x",
+             "obstacle_force_N", "belly_force_N", "d_c_m", "V2"]
             + [f"e{i}" for i in range(1, 7)]
             + [f"psi{j}" for j in range(1, nj + 1)]
             + [f"psi_cmd{j}" for j in range(1, nj + 1)]
@@ -113,6 +113,7 @@ def run_scenario(
     ctl = SnakeController.from_joint_angles(robot, sc.initial_joint_angles, sc.period)
     try:
         twin.settle(sc.settle)
+        twin.com_start = twin.com()
         for pi, ph in enumerate(sc.phases):
             t_start = twin.data.time
             if ph.mode == "local":
@@ -164,7 +165,10 @@ def run_scenario(
 
 def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd, phase: int):
     com = twin.com()
-    tail_x = float(twin.joint_points()[-1, 0])
+    pts = twin.joint_points()
+    tail_x = float(pts[-1, 0])
+    heading = pts[0, :2] - pts[-1, :2]
+    heading = heading / max(float(np.linalg.norm(heading)), 1e-9)
     obstacle = twin.obstacle_force()
     belly = float(np.sum(reading.belly_forces))
     info = cmd.local
@@ -173,13 +177,17 @@ def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd
     V2 = info.V2 if info is not None else math.nan
     t = float(twin.data.time)
     after = twin.read()
-    log.add(t=t, phase=phase, mode=cmd.mode.value, com=com, tail_x=tail_x,
+    prev = log.rows["com"][-1] if log.rows.get("com") else twin.com_start
+    dist = (log.rows["distance"][-1] if log.rows.get("distance") else 0.0) + float(
+        (com[:2] - prev[:2]) @ heading
+    )
+    log.add(t=t, phase=phase, mode=cmd.mode.value, com=com, tail_x=tail_x, distance=dist,
             obstacle_force=obstacle, belly_force=belly, error=e, d_c=d_c, V2=V2,
             psi=after.joint_angles, psi_cmd=cmd.joint_targets, wheel_cmd=cmd.wheel_speeds.ravel(),
             belly_forces=after.belly_forces)  # fmt: skip
     if csvlog is not None:
         csvlog.write(
-            [t, phase, cmd.mode.value, *com.tolist(), tail_x, obstacle, belly, d_c, V2,
+            [t, phase, cmd.mode.value, *com.tolist(), dist, tail_x, obstacle, belly, d_c, V2,
              *e.tolist(), *after.joint_angles.tolist(), *cmd.joint_targets.tolist(),
              *cmd.wheel_speeds.ravel().tolist(), *after.wheel_speeds.ravel().tolist(),
              *after.wheel_torques.ravel().tolist(), *after.belly_forces.tolist()]
@@ -195,15 +203,14 @@ def compute_metrics(
         m["recovered"] = False
         return m
     t = log["t"]
-    com_x = log["com"][:, 0]
+    dist = log["distance"]
     phase_idx = log["phase"]
     phases = []
     for i, ph in enumerate(sc.phases):
         sel = np.flatnonzero(phase_idx == i)
         if sel.size == 0:
             continue
-        x_start = com_x[sel[0] - 1] if sel[0] > 0 else _com_before(log, sel[0])
-        prog = float(com_x[sel[-1]] - x_start)
+        prog = float(dist[sel[-1]] - (dist[sel[0] - 1] if sel[0] > 0 else 0.0))
         commanded = ph.v_c * ph.duration if ph.mode == "shape_shift" else 0.0
         phases.append({
             "name": ph.name, "mode": ph.mode, "start_s": float(t[sel[0]]),
@@ -260,8 +267,3 @@ def compute_metrics(
     )
     m["roll_max_deg"] = float(np.degrees(np.max(np.abs(twin.roll_angles()))))
     return m
-
-
-def _com_before(log: dict[str, np.ndarray], i: int) -> float:
-    # the first logged sample is after one period; good enough as the phase start
-    return float(log["com"][i, 0])

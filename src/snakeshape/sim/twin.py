@@ -93,6 +93,7 @@ class MujocoRobot:
         self.data.ctrl[: self._nj] = q0
         mj.mj_forward(self.model, self.data)
         self._total_mass = float(np.sum(m.body_mass))
+        self.com_start = self.com()
 
     # ------------------------------------------------------------ interface
     def read(self) -> Reading:
