@@ -89,6 +89,72 @@ def _cmd_preview(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .sim.scenario import builtin_scenarios, load_scenario
+
+    if args.list:
+        for name, path in sorted(builtin_scenarios().items()):
+            from .robot import load_toml_file
+
+            desc = str(load_toml_file(path).get("description", "")).split("\n")[0]
+            print(f"{name:<16s} {desc}")
+        return 0
+    if args.scenario is None or args.out is None:
+        raise SnakeshapeError("run needs SCENARIO and --out DIR (or --list)")
+    from .io import prepare_out
+    from .sim.report import write_report
+    from .sim.runner import run_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = prepare_out(args.out)
+    try:
+        result = run_scenario(
+            scenario, out, video=not args.no_video, progress=not args.quiet,
+            recovery=not args.no_recovery,
+        )  # fmt: skip
+    except (SimulationError, KeyboardInterrupt):
+        print(f"snakeshape run: the log so far is in {out}/log.csv, {out}/metrics.json",
+              file=sys.stderr)  # fmt: skip
+        raise
+    files = write_report(result, scenario, out)
+    m = result.metrics
+    if m.get("video_error"):
+        print(f"snakeshape run: no video: {m['video_error']}", file=sys.stderr)
+    for ph in m["phases"]:
+        ratio = f" ({ph['progress_ratio']:.0%} of commanded)" if ph["progress_ratio"] else ""
+        print(f"  {ph['name']:<24s} {ph['mode']:<12s} progress {ph['progress_m']:.3f} m{ratio}")
+    print(
+        f"{scenario.name}: recovered={m['recovered']}, sim {m['sim_seconds']:.1f} s in "
+        f"{m['wall_seconds']:.1f} s -> {out}/metrics.json, log.csv, "
+        + ", ".join(f.name for f in files)
+        + (f", {m['video']}" if m.get("video") else "")
+    )
+    return 0
+
+
+def _cmd_export_model(args: argparse.Namespace) -> int:
+    from .robot import robot_from_spec
+    from .sim.model import build_mjcf
+
+    if args.scenario:
+        from .sim.scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+        xml = build_mjcf(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw)
+    else:
+        from .robot import RobotParams
+
+        robot = RobotParams.load_toml(args.robot) if args.robot else robot_from_spec(None)
+        xml = build_mjcf(robot)
+    out = Path(args.out)
+    try:
+        out.write_text(xml)
+    except OSError as exc:
+        raise SnakeshapeError(f"--out {out}: {exc.strerror}") from None
+    print(f"wrote {out} (open it with: python -m mujoco.viewer --mjcf={out})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="snakeshape",
@@ -103,6 +169,20 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("spec", help="preview spec TOML (see README)")
     pv.add_argument("--out", required=True, help="output folder")
     pv.set_defaults(func=_cmd_preview)
+    r = sub.add_parser("run", help="run a scenario in the MuJoCo digital twin and write a report")
+    r.add_argument("scenario", nargs="?", help="built-in scenario name or scenario .toml path")
+    r.add_argument("--out", help="output folder")
+    r.add_argument("--list", action="store_true", help="list the built-in scenarios")
+    r.add_argument("--no-video", action="store_true", help="skip the MP4")
+    r.add_argument("--no-recovery", action="store_true",
+                   help="replace local body shape control by more shape shift")  # fmt: skip
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+    e = sub.add_parser("export-model", help="write the robot's MJCF for MuJoCo's viewer")
+    e.add_argument("--out", required=True, help="output .xml path")
+    e.add_argument("--robot", help="robot parameter TOML (default: t2-snake-3.1)")
+    e.add_argument("--scenario", help="include a scenario's terrain and start pose")
+    e.set_defaults(func=_cmd_export_model)
     return p
 
 

@@ -135,3 +135,43 @@ def joint_limits_figure(
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+PHASE_COLORS = {"shape_shift": "0.92", "local": "#d8ecff", "recovery": "#d8ecff"}
+
+
+def progress_figure(
+    path: Path,
+    t: np.ndarray,
+    distance: np.ndarray,
+    commanded: np.ndarray,
+    spans: Sequence[tuple[str, str, float, float]],
+    force: np.ndarray | None = None,
+    force_label: str = "belly contact force [N]",
+    events: Sequence[tuple[float, str]] = (),
+) -> None:
+    """Distance travelled vs commanded, phases shaded, optional contact force below."""
+    rows = 2 if force is not None else 1
+    fig, axes = plt.subplots(rows, 1, figsize=(7, 2.6 * rows + 0.4), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    for name, mode, t0, t1 in spans:
+        for a in axes[:, 0]:
+            a.axvspan(t0, t1, color=PHASE_COLORS.get(mode, "0.95"), lw=0)
+        ax.text(0.5 * (t0 + t1), 0.97, name, transform=ax.get_xaxis_transform(),
+                ha="center", va="top", fontsize=7)  # fmt: skip
+    ax.plot(t, commanded, "k--", lw=1, label="commanded (head)")
+    ax.plot(t, distance, color="tab:red", lw=1.5, label="robot (centre of mass)")
+    for te, label in events:
+        for a in axes[:, 0]:
+            a.axvline(te, color="tab:purple", lw=0.8, ls=":")
+        ax.text(te, 0.02, label, transform=ax.get_xaxis_transform(), fontsize=6,
+                rotation=90, color="tab:purple")  # fmt: skip
+    ax.set_ylabel("distance [m]")
+    ax.legend(loc="center left", fontsize=7)
+    if force is not None:
+        axes[1, 0].plot(t, force, color="tab:blue", lw=1)
+        axes[1, 0].set_ylabel(force_label)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

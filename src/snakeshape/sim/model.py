@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from ..errors import ConfigError, require_positive
+from ..errors import ConfigError, SnakeshapeError, require_positive
 from ..robot import RobotParams
 from .terrain import Terrain
 
@@ -75,7 +75,10 @@ class SimParams:
                 if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                     raise ConfigError(f"sim.{f.name} must be ≥ 0, got {v!r}")
                 continue
-            object.__setattr__(self, f.name, require_positive(f"sim.{f.name}", v))
+            try:
+                object.__setattr__(self, f.name, require_positive(f"sim.{f.name}", v))
+            except SnakeshapeError as exc:
+                raise ConfigError(str(exc)) from None
         if self.link_fill > 1.0:
             raise ConfigError(f"sim.link_fill must be in (0, 1], got {self.link_fill}")
 

@@ -76,6 +76,7 @@ class RunResult:
     log: dict[str, np.ndarray]
     phase_spans: list[tuple[str, str, float, float]]
     video: Path | None = None
+    events: list[tuple[float, str]] = field(default_factory=list)
 
 
 def run_scenario(
@@ -110,6 +111,7 @@ def run_scenario(
 
         bar = tqdm(total=total_steps, desc=sc.name, unit="step", leave=False)
     error: str | None = None
+    snapshot: int | None = None
     ctl = SnakeController.from_joint_angles(robot, sc.initial_joint_angles, sc.period)
     try:
         twin.settle(sc.settle)
@@ -131,6 +133,8 @@ def run_scenario(
                     bar.update(1)
             if ph.mode == "local":
                 ctl.resume_shape_shift()
+                if recorder is not None and snapshot is None and recorder.frames:
+                    snapshot = len(recorder.frames) - 1
             spans.append((ph.name, ph.mode, t_start, twin.data.time))
     except (SimulationError, KeyboardInterrupt) as exc:
         error = f"{type(exc).__name__}: {exc}"
@@ -152,6 +156,7 @@ def run_scenario(
         if recorder is not None and out is not None:
             try:
                 video_path = recorder.write(out / "run.mp4")
+                recorder.write_frame(out / "snapshot.png", snapshot)
             except SimulationError as exc:
                 video_error = str(exc)
             finally:
@@ -183,7 +188,7 @@ def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd
     )
     log.add(t=t, phase=phase, mode=cmd.mode.value, com=com, tail_x=tail_x, distance=dist,
             obstacle_force=obstacle, belly_force=belly, error=e, d_c=d_c, V2=V2,
-            psi=after.joint_angles, psi_cmd=cmd.joint_targets, wheel_cmd=cmd.wheel_speeds.ravel(),
+            psi=after.joint_angles, points=pts, psi_cmd=cmd.joint_targets, wheel_cmd=cmd.wheel_speeds.ravel(),
             belly_forces=after.belly_forces)  # fmt: skip
     if csvlog is not None:
         csvlog.write(

@@ -1,0 +1,66 @@
+import numpy as np
+import pytest
+
+from snakeshape.controller import SnakeController
+from snakeshape.errors import SnakeshapeError
+from snakeshape.interface import RobotInterface
+from snakeshape.robot import preset_robot
+from snakeshape.sim.terrain import flat
+from snakeshape.sim.twin import MujocoRobot
+
+ROBOT = preset_robot("t2-snake-3.1")
+
+
+def _twin():
+    return MujocoRobot(ROBOT, terrain=flat(), head_position=(0.0, 0.0, 0.051))
+
+
+def test_implements_interface():
+    assert isinstance(_twin(), RobotInterface)
+
+
+def test_straight_drive_speed_within_2_percent():
+    tw = _twin()
+    tw.settle(0.5)
+    ctl = SnakeController(ROBOT)
+    x0 = tw.com()[0]
+    for _ in range(100):  # 5 s at 0.1 m/s
+        cmd = ctl.step(tw.read().joint_angles, 0.1)
+        tw.send(cmd.joint_targets, cmd.wheel_speeds)
+        tw.advance()
+    assert (tw.com()[0] - x0) / 0.5 == pytest.approx(1.0, abs=0.02)
+    assert abs(tw.com()[1]) < 0.005
+
+
+def test_servos_reach_targets():
+    tw = _twin()
+    tw.settle(0.5)
+    q = np.zeros(17)
+    q[0::2] = 0.3 * np.sin(np.arange(9))  # yaw wave against braked wheels' side friction
+    for _ in range(40):
+        tw.send(q, np.zeros((9, 2)))
+        tw.advance()
+    assert np.max(np.abs(tw.read().joint_angles - q)) < 0.05
+    # in free fall (no load) every servo settles on its target within 0.3 s
+    air = MujocoRobot(ROBOT, head_position=(0.0, 0.0, 2.0))
+    q = 0.4 * np.cos(np.arange(17))
+    for _ in range(6):
+        air.send(q, np.zeros((9, 2)))
+        air.advance()
+    assert np.max(np.abs(air.read().joint_angles - q)) < 0.01
+
+
+def test_send_refuses_bad_commands():
+    tw = _twin()
+    with pytest.raises(SnakeshapeError, match="NaN"):
+        tw.send(np.full(17, np.nan), np.zeros((9, 2)))
+    with pytest.raises(SnakeshapeError, match="exceeds its limit"):
+        tw.send(np.full(17, 3.0), np.zeros((9, 2)))
+    with pytest.raises(SnakeshapeError, match="wheel_speeds"):
+        tw.send(np.zeros(17), np.zeros(9))
+
+
+def test_reading_shapes():
+    r = _twin().read()
+    assert r.joint_angles.shape == (17,) and r.wheel_speeds.shape == (9, 2)
+    assert r.belly_forces.shape == (18,) and r.imu_quat.shape == (4,)
