@@ -20,6 +20,7 @@ def test_stuck_initial_recovers():
     """Exp. 4.1 end to end: stuck under shape shift, lifted by local control, moves on."""
     m = run_scenario(load_scenario("stuck-initial"), None, video=False).metrics
     push, recover, resume = m["phases"]
+    assert recover["mode"] == "local"
     assert push["progress_m"] < 0.2 * push["commanded_m"]
     assert m["belly_contact_force_before_N"] > 30.0  # the box carries most of the weight
     assert m["belly_contact_force_after_N"] < 1.0  # lifted off

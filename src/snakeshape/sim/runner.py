@@ -188,8 +188,8 @@ def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd
     )
     log.add(t=t, phase=phase, mode=cmd.mode.value, com=com, tail_x=tail_x, distance=dist,
             obstacle_force=obstacle, belly_force=belly, error=e, d_c=d_c, V2=V2,
-            psi=after.joint_angles, points=pts, psi_cmd=cmd.joint_targets, wheel_cmd=cmd.wheel_speeds.ravel(),
-            belly_forces=after.belly_forces)  # fmt: skip
+            psi=after.joint_angles, points=pts, psi_cmd=cmd.joint_targets,
+            wheel_cmd=cmd.wheel_speeds.ravel(), belly_forces=after.belly_forces)  # fmt: skip
     if csvlog is not None:
         csvlog.write(
             [t, phase, cmd.mode.value, *com.tolist(), dist, tail_x, obstacle, belly, d_c, V2,
