@@ -146,6 +146,7 @@ def progress_figure(
     distance: np.ndarray,
     commanded: np.ndarray,
     spans: Sequence[tuple[str, str, float, float]],
+    com_distance: np.ndarray | None = None,
     force: np.ndarray | None = None,
     force_label: str = "belly contact force [N]",
     events: Sequence[tuple[float, str]] = (),
@@ -160,7 +161,9 @@ def progress_figure(
         ax.text(0.5 * (t0 + t1), 0.97, name, transform=ax.get_xaxis_transform(),
                 ha="center", va="top", fontsize=7)  # fmt: skip
     ax.plot(t, commanded, "k--", lw=1, label="commanded (head)")
-    ax.plot(t, distance, color="tab:red", lw=1.5, label="robot (centre of mass)")
+    ax.plot(t, distance, color="tab:red", lw=1.5, label="robot head")
+    if com_distance is not None:
+        ax.plot(t, com_distance, color="tab:orange", lw=1, label="centre of mass")
     for te, label in events:
         for a in axes[:, 0]:
             a.axvline(te, color="tab:purple", lw=0.8, ls=":")

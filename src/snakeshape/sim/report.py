@@ -33,7 +33,7 @@ def write_report(result: RunResult, scenario: Scenario, out: Path) -> list[Path]
     commanded = np.cumsum(cmd_speed) * period
     p = out / "progress.png"
     events = [(float(te), lab) for te, lab in result.events] if hasattr(result, "events") else []
-    progress_figure(p, t, log["distance"], commanded, result.phase_spans,
+    progress_figure(p, t, log["distance"], commanded, result.phase_spans, log["com_distance"],
                     force=log["belly_force"], events=events)  # fmt: skip
     files.append(p)
     local = np.flatnonzero(log["mode"] == Mode.LOCAL.value)

@@ -44,7 +44,8 @@ class _CsvLog:
     def __init__(self, path: Path, robot):
         nj, n = robot.n_joints, robot.n_wheels
         self.cols = (
-            ["t", "phase", "mode", "com_x", "com_y", "com_z", "distance_m", "tail_x",
+            ["t", "phase", "mode", "com_x", "com_y", "com_z", "head_distance_m",
+             "com_distance_m", "tail_x",
              "obstacle_force_N", "belly_force_N", "d_c_m", "V2"]
             + [f"e{i}" for i in range(1, 7)]
             + [f"psi{j}" for j in range(1, nj + 1)]
@@ -116,16 +117,18 @@ def run_scenario(
     try:
         twin.settle(sc.settle)
         twin.com_start = twin.com()
+        twin.head_start = twin.joint_points()[0]
+        reading = twin.read()
         for pi, ph in enumerate(sc.phases):
             t_start = twin.data.time
             if ph.mode == "local":
                 assert ph.local is not None
                 ctl.start_local(DeformingPart(robot, ph.front_wheel, ph.rear_wheel), ph.local)
             for _ in range(int(round(ph.duration / sc.period))):
-                reading = twin.read()
                 cmd = ctl.step(reading.joint_angles, ph.v_c, ph.kappa_y, ph.kappa_p)
                 twin.send(cmd.joint_targets, cmd.wheel_speeds)
                 twin.advance()
+                reading = twin.read()
                 _record(log, csvlog, twin, reading, cmd, pi)
                 if recorder is not None:
                     recorder.capture(twin.data, twin.com())
@@ -175,25 +178,32 @@ def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd
     heading = pts[0, :2] - pts[-1, :2]
     heading = heading / max(float(np.linalg.norm(heading)), 1e-9)
     obstacle = twin.obstacle_force()
-    belly = float(np.sum(reading.belly_forces))
+    belly = float(np.sum(reading.belly_forces))  # measured after the period
     info = cmd.local
     e = info.error if info is not None else np.full(6, np.nan)
     d_c = info.d_c if info is not None else math.nan
     V2 = info.V2 if info is not None else math.nan
     t = float(twin.data.time)
-    after = twin.read()
-    prev = log.rows["com"][-1] if log.rows.get("com") else twin.com_start
-    dist = (log.rows["distance"][-1] if log.rows.get("distance") else 0.0) + float(
-        (com[:2] - prev[:2]) @ heading
+    after = reading
+    # progress: the head's and the centre of mass's travel along the body heading
+    rows = log.rows
+    prev_com = rows["com"][-1] if rows.get("com") else twin.com_start
+    prev_head = rows["points"][-1][0] if rows.get("points") else twin.head_start
+    dist = (rows["distance"][-1] if rows.get("distance") else 0.0) + float(
+        (pts[0, :2] - prev_head[:2]) @ heading
+    )
+    com_dist = (rows["com_distance"][-1] if rows.get("com_distance") else 0.0) + float(
+        (com[:2] - prev_com[:2]) @ heading
     )
     log.add(t=t, phase=phase, mode=cmd.mode.value, com=com, tail_x=tail_x, distance=dist,
+            com_distance=com_dist,
             obstacle_force=obstacle, belly_force=belly, error=e, d_c=d_c, V2=V2,
             psi=after.joint_angles, points=pts, psi_cmd=cmd.joint_targets,
             wheel_cmd=cmd.wheel_speeds.ravel(), belly_forces=after.belly_forces)  # fmt: skip
     if csvlog is not None:
         csvlog.write(
-            [t, phase, cmd.mode.value, *com.tolist(), dist, tail_x, obstacle, belly, d_c, V2,
-             *e.tolist(), *after.joint_angles.tolist(), *cmd.joint_targets.tolist(),
+            [t, phase, cmd.mode.value, *com.tolist(), dist, com_dist, tail_x, obstacle, belly,
+             d_c, V2, *e.tolist(), *after.joint_angles.tolist(), *cmd.joint_targets.tolist(),
              *cmd.wheel_speeds.ravel().tolist(), *after.wheel_speeds.ravel().tolist(),
              *after.wheel_torques.ravel().tolist(), *after.belly_forces.tolist()]
         )  # fmt: skip
@@ -209,6 +219,7 @@ def compute_metrics(
         return m
     t = log["t"]
     dist = log["distance"]
+    cdist = log["com_distance"]
     phase_idx = log["phase"]
     phases = []
     for i, ph in enumerate(sc.phases):
@@ -216,10 +227,12 @@ def compute_metrics(
         if sel.size == 0:
             continue
         prog = float(dist[sel[-1]] - (dist[sel[0] - 1] if sel[0] > 0 else 0.0))
+        cprog = float(cdist[sel[-1]] - (cdist[sel[0] - 1] if sel[0] > 0 else 0.0))
         commanded = ph.v_c * ph.duration if ph.mode == "shape_shift" else 0.0
         phases.append({
             "name": ph.name, "mode": ph.mode, "start_s": float(t[sel[0]]),
-            "duration_s": ph.duration, "progress_m": prog, "commanded_m": commanded,
+            "duration_s": ph.duration, "progress_m": prog, "com_progress_m": cprog,
+            "commanded_m": commanded,
             "progress_ratio": prog / commanded if commanded else None,
             "stuck": bool(commanded and prog < sc.success.stuck_ratio * commanded),
         })  # fmt: skip

@@ -94,6 +94,7 @@ class MujocoRobot:
         mj.mj_forward(self.model, self.data)
         self._total_mass = float(np.sum(m.body_mass))
         self.com_start = self.com()
+        self.head_start = self.joint_points()[0]
 
     # ------------------------------------------------------------ interface
     def read(self) -> Reading:

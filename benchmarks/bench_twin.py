@@ -1,0 +1,53 @@
+"""Closed-loop real-time factor of the twin against bare MuJoCo stepping of the same model.
+
+Baseline: ``mj_step`` with constant controls (straight, wheels at v/r_w). Closed loop:
+the same model driven by :class:`SnakeController` through the robot interface, with
+the runner's logging (no video). The ratio is the overhead of control and logging.
+Run: ``python benchmarks/bench_twin.py``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+from snakeshape.robot import preset_robot
+from snakeshape.sim.runner import run_scenario
+from snakeshape.sim.scenario import load_scenario
+from snakeshape.sim.twin import MujocoRobot
+
+SIM_SECONDS = 10.0
+
+
+def bare(scenario) -> float:
+    tw = MujocoRobot(scenario.robot, scenario.sim, scenario.terrain, scenario.head_position)
+    tw.data.ctrl[17:] = 0.05 / scenario.robot.wheel_radius
+    steps = int(SIM_SECONDS / tw.model.opt.timestep)
+    t0 = time.perf_counter()
+    mujoco.mj_step(tw.model, tw.data, nstep=steps)
+    return SIM_SECONDS / (time.perf_counter() - t0)
+
+
+def closed(scenario) -> float:
+    r = run_scenario(scenario, None, video=False)
+    return r.metrics["real_time_factor"]
+
+
+if __name__ == "__main__":
+    from dataclasses import replace
+
+    for name in ("flat", "stuck-initial"):
+        sc = load_scenario(name)
+        sc = replace(sc, settle=0.0, phases=tuple(
+            replace(p, duration=p.duration * SIM_SECONDS / sum(q.duration for q in sc.phases))
+            for p in sc.phases))  # fmt: skip
+        rates = {"bare": [], "loop": []}
+        for _ in range(3):
+            rates["bare"].append(bare(sc))
+            rates["loop"].append(closed(sc))
+        b, c = np.median(rates["bare"]), np.median(rates["loop"])
+        print(f"{name:<14s} bare MuJoCo {b:6.1f}x real time   closed loop {c:6.1f}x   "
+              f"loop/bare {c / b:5.2f}")  # fmt: skip
+    _ = preset_robot

@@ -1,0 +1,52 @@
+"""snakeshape: shape-based control of articulated wheeled snake robots.
+
+Shape shift control along backbone curves (paper Eq. 1-5), local body shape control
+with a null-space evaluation function (Eq. 6-23), curve reconstruction (Eq. 17), the
+kinematic preview, and (in :mod:`snakeshape.sim`) a MuJoCo digital twin.
+"""
+
+from .controller import Command, Mode, SnakeController
+from .curve import Constant, Curve, FunctionPiece, Helix, arc, straight
+from .deforming import DeformingPart, part_state
+from .errors import ConfigError, SimulationError, SnakeshapeError
+from .evaluation import EvaluationWeights, evaluate
+from .fit import fit_error
+from .local_control import LocalController, LocalSettings
+from .preview import preview
+from .reconstruct import reconstruct_track
+from .robot import RobotParams, forward_kinematics, preset_robot
+from .shape_shift import ShapeShift, joint_angles, wheel_speed_factors
+from .track import CurvatureTrack
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Command",
+    "ConfigError",
+    "Constant",
+    "CurvatureTrack",
+    "Curve",
+    "DeformingPart",
+    "EvaluationWeights",
+    "FunctionPiece",
+    "Helix",
+    "LocalController",
+    "LocalSettings",
+    "Mode",
+    "RobotParams",
+    "ShapeShift",
+    "SimulationError",
+    "SnakeController",
+    "SnakeshapeError",
+    "arc",
+    "evaluate",
+    "fit_error",
+    "forward_kinematics",
+    "joint_angles",
+    "part_state",
+    "preset_robot",
+    "preview",
+    "reconstruct_track",
+    "straight",
+    "wheel_speed_factors",
+]  # fmt: skip
