@@ -117,3 +117,36 @@ def test_trajectory_endpoints(robot):
 def test_bad_settings(kw, needle):
     with pytest.raises(SnakeshapeError, match=needle):
         LocalSettings(**kw)
+
+
+def test_extra_targets_gradient_and_descent(robot):
+    """Two target points: V3 is the sum of squared distances and η its exact gradient."""
+    part = DeformingPart(robot, 2, 8)  # joints 4..16
+    q = np.zeros(part.n_c)
+    q[[2, 6, 10]] = [0.2, -0.4, 0.2]
+    s = LocalSettings(
+        target_point=(0.3, 0.0, 0.2),
+        extra_targets=((8, (0.15, 0.0, 0.15)),),
+        weights=EvaluationWeights(a1=0.0, a2=0.0, a3=1.0),
+        k_v=-1.0,
+        T=1e9,
+    )
+    ctl = LocalController(part, s, q)
+    from snakeshape.deforming import part_state
+
+    def V(x):
+        st = part_state(part, x)
+        return np.sum((st.r[part.middle_index] - [0.3, 0, 0.2]) ** 2) + np.sum(
+            (st.r[8 - part.first_joint] - [0.15, 0, 0.15]) ** 2
+        )
+
+    step = ctl.step(q, 0.0)
+    assert pytest.approx(V(q)) == step.V3
+    # u_evl = k_v (I - J†J) η with η = ∇V: check η against finite differences
+    h = 1e-6
+    fd = np.array([(V(q + h * e) - V(q - h * e)) / (2 * h) for e in np.eye(part.n_c)])
+    G = np.linalg.pinv(step.state.J)
+    expected = s.k_v * (fd - G @ (step.state.J @ fd))
+    np.testing.assert_allclose(step.u_evl, expected, atol=1e-6)
+    with pytest.raises(SnakeshapeError, match="extra target joint"):
+        LocalController(part, LocalSettings(extra_targets=((2, (0, 0, 0.1)),)), q)

@@ -42,6 +42,10 @@ class LocalSettings:
         safety_band: largest |ψ_cmd - ψ_measured| kept [rad] (METHOD §4b).
         switch_back_after: seconds after which the controller resumes shape shift
             by itself (None: only when told).
+        extra_targets: further shape target points ``((joint, (x, y, z)), ...)``:
+            joint numbers (1-based, whole body) inside the deforming part, points in
+            Σ_base. V3 becomes Σ of squared distances (beyond the paper: one arch
+            over two stuck points).
     """
 
     target_point: tuple[float, float, float] = (0.25, 0.0, 0.25)
@@ -53,6 +57,7 @@ class LocalSettings:
     damping_max: float = 0.05
     safety_band: float = 0.35
     switch_back_after: float | None = 15.0
+    extra_targets: tuple[tuple[int, tuple[float, float, float]], ...] = ()
 
     def __post_init__(self) -> None:
         tp = np.asarray(self.target_point, dtype=float)
@@ -80,6 +85,21 @@ class LocalSettings:
             require_positive("switch_back_after", self.switch_back_after)
         if not isinstance(self.weights, EvaluationWeights):
             raise SnakeshapeError("weights must be an EvaluationWeights")
+        extras = []
+        for item in self.extra_targets:
+            try:
+                joint, point = item
+                pt = np.asarray(point, dtype=float)
+            except (TypeError, ValueError):
+                raise SnakeshapeError(
+                    f"extra_targets entries must be (joint, (x, y, z)), got {item!r}"
+                ) from None
+            if pt.shape != (3,) or not np.all(np.isfinite(pt)) or int(joint) != joint:
+                raise SnakeshapeError(
+                    f"extra_targets entry {item!r}: need an integer joint and 3 finite coordinates"
+                )
+            extras.append((int(joint), tuple(float(x) for x in pt)))
+        object.__setattr__(self, "extra_targets", tuple(extras))
 
     @property
     def K(self) -> np.ndarray:
@@ -126,7 +146,15 @@ class LocalController:
         self._K = settings.K
         self._target = np.asarray(settings.target_point, dtype=float)
         self._speed_limit = part.robot.joint_speed_limit
-        self._eye = np.eye(6)
+        self._extras = []
+        for joint, point in settings.extra_targets:
+            k = joint - part.first_joint
+            if not 1 <= k < part.n_c:
+                raise SnakeshapeError(
+                    f"extra target joint {joint} must lie in the deforming part "
+                    f"({part.first_joint + 1}..{part.last_joint})"
+                )
+            self._extras.append((k, np.asarray(point, dtype=float)))
 
     def step(self, psi_c: ArrayLike, t: float) -> LocalStep:
         """The joint speeds u at configuration ``psi_c`` and time ``t`` since the switch."""
@@ -161,6 +189,10 @@ class LocalController:
         wts = s.weights
         V1, g1 = v1_and_grad(psi_c, wts.psi_th)
         V3, d_c, g3 = v3_and_grad(st, self.part.middle_index, self._target)
+        for k, point in self._extras:
+            v, _, g = v3_and_grad(st, k, point)
+            V3 += v
+            g3 = g3 + g
         eta = wts.a1 * g1 + wts.a3 * g3
         V = wts.a1 * V1 + wts.a3 * V3
         if wts.a2 != 0.0:
