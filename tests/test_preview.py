@@ -50,7 +50,7 @@ def test_preview_flags_bad_settings(robot):
     part = DeformingPart(robot, 3, 7)
     below = preview(robot, np.zeros(17), part, LocalSettings(target_point=(0.25, 0, -0.2)))
     assert below.flags["target_below_base"]
-    assert below.flags["singularity"]  # a straight start is near singular
+    assert below.metrics()["singular_start"]  # a straight start is singular, and damped
     assert np.all(np.abs(below.psi) <= robot.joint_limits + 1e-12)
     far = preview(robot, np.zeros(17), part, LocalSettings(target_point=(0.2, 0.0, 1.5), k_v=-40))
     assert far.flags["excessive_input"] or far.flags["joint_limit"]

@@ -62,6 +62,7 @@ class PreviewResult:
             "middle_height_initial_m": float(self.middle_height[0]),
             "middle_height_final_m": float(self.middle_height[-1]),
             "min_sigma": float(np.min(self.sigma_min)),
+            "singular_start": bool(self.sigma_min[0] < self.settings.sigma_eps),
             "flags": dict(self.flags),
             "ok": not any(self.flags.values()),
         }
@@ -81,7 +82,8 @@ def preview(
 
     Flags: ``excessive_input`` (a joint speed had to be scaled to the servo limit),
     ``joint_limit`` (a joint came within ``joint_margin`` of its limit),
-    ``singularity`` (V2 above ``v2_limit`` or σ_min under the damping threshold),
+    ``singularity`` (V2 above ``v2_limit`` or σ_min under the damping threshold
+    after the first second; a straight start is always singular and is damped),
     ``target_below_base`` (p_st under Σ_base's xy-plane).
     """
     q0 = check_joint_vector(robot, psi0, "psi0")
@@ -115,10 +117,14 @@ def preview(
     t = dt * np.arange(steps)
     mid = part.middle_joint
     heights = np.array([_middle_height(robot, part, psi[k], mid) for k in range(steps + 1)])
+    settle = min(steps - 1, int(round(1.0 / dt)))
     flags = {
         "excessive_input": bool(np.any(scale < 1.0)),
         "joint_limit": bool(np.any(robot.joint_limits - np.abs(psi) < joint_margin)),
-        "singularity": bool(np.any(v2_limit < V2) or np.any(smin < sets.sigma_eps)),
+        # a straight start is singular (rank 4) and handled by damping: judge after 1 s
+        "singularity": bool(
+            np.any(V2[settle:] > v2_limit) or np.any(smin[settle:] < sets.sigma_eps)
+        ),
         "target_below_base": settings.target_point[2] < 0.0,
     }
     return PreviewResult(
