@@ -67,6 +67,8 @@ class Scenario:
     period: float
     phases: tuple[Phase, ...]
     success: Success = field(default_factory=Success)
+    terrain_params: dict[str, Any] = field(default_factory=dict)
+    autonomy: dict[str, Any] | None = None
 
     def without_recovery(self) -> Scenario:
         """Local phases replaced by shape shift at the previous phase's command."""
@@ -83,6 +85,13 @@ class Scenario:
     @property
     def duration(self) -> float:
         return self.settle + sum(p.duration for p in self.phases)
+
+
+def _terrain_params(table: Any) -> dict[str, Any]:
+    if not isinstance(table, dict) or table.get("kind") != "step-field":
+        return {}
+    return {k: (int(v) if k in ("seed", "rows", "cols", "max_level") else float(v))
+            for k, v in table.items() if k not in ("kind", "boxes")}  # fmt: skip
 
 
 def _terrain(table: Any) -> Terrain:
@@ -157,7 +166,7 @@ def _phase(t: Any, i: int, robot: RobotParams) -> Phase:
 
 def scenario_from_dict(data: dict[str, Any], name: str) -> Scenario:
     check_keys(data, {"name", "description", "robot", "sim", "terrain", "start", "period",
-                      "phases", "success"}, "scenario")  # fmt: skip
+                      "phases", "success", "autonomy"}, "scenario")  # fmt: skip
     try:
         robot = robot_from_spec(data.get("robot"))
         sim = SimParams.from_dict(data.get("sim", {}))
@@ -171,9 +180,12 @@ def scenario_from_dict(data: dict[str, Any], name: str) -> Scenario:
         raise ConfigError("[start].head_position must be [x, y, z] in metres")
     hp = tuple(_number({"v": v}, "v", "[start].head_position") for v in hp)
     q0 = joint_vector_from_spec(start.get("joint_angles", {}), robot, "[start].joint_angles")
-    phases = data.get("phases")
-    if not isinstance(phases, list) or not phases:
-        raise ConfigError("scenario needs at least one [[phases]] table")
+    phases = data.get("phases", [])
+    autonomy = data.get("autonomy")
+    if autonomy is not None and not isinstance(autonomy, dict):
+        raise ConfigError("[autonomy] must be a table")
+    if autonomy is None and (not isinstance(phases, list) or not phases):
+        raise ConfigError("scenario needs at least one [[phases]] table (or an [autonomy] table)")
     succ = data.get("success", {})
     check_keys(succ, {"resume_ratio", "stuck_ratio", "clear_x"}, "[success]")
     success = Success(
@@ -188,6 +200,7 @@ def scenario_from_dict(data: dict[str, Any], name: str) -> Scenario:
         str(data.get("name", name)), str(data.get("description", "")), robot, sim, terrain, hp,
         _number(start, "head_yaw", "[start]", 0.0), q0, _number(start, "settle", "[start]", 1.0),
         period, tuple(_phase(p, i, robot) for i, p in enumerate(phases)), success,
+        _terrain_params(data.get("terrain")), autonomy,
     )  # fmt: skip
 
 
