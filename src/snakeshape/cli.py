@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -107,11 +108,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)
     out = prepare_out(args.out)
+    if (args.seed is not None or args.method is not None) and scenario.autonomy is None:
+        raise SnakeshapeError(f"--seed and --method apply to field scenarios, not {scenario.name}")
     try:
-        result = run_scenario(
-            scenario, out, video=not args.no_video, progress=not args.quiet,
-            recovery=not args.no_recovery,
-        )  # fmt: skip
+        if scenario.autonomy is not None:
+            from .sim.field import autonomy_from_table, field_scenario, run_field
+
+            if args.seed is not None:
+                scenario = field_scenario(scenario, args.seed)
+            method = "shape-shift" if args.no_recovery else args.method
+            settings = autonomy_from_table(scenario.autonomy, method)
+            result = run_field(scenario, settings, out, video=not args.no_video,
+                               progress=not args.quiet)  # fmt: skip
+        else:
+            result = run_scenario(
+                scenario, out, video=not args.no_video, progress=not args.quiet,
+                recovery=not args.no_recovery,
+            )  # fmt: skip
     except (SimulationError, KeyboardInterrupt):
         print(f"snakeshape run: the log so far is in {out}/log.csv, {out}/metrics.json",
               file=sys.stderr)  # fmt: skip
@@ -120,15 +133,44 @@ def _cmd_run(args: argparse.Namespace) -> int:
     m = result.metrics
     if m.get("video_error"):
         print(f"snakeshape run: no video: {m['video_error']}", file=sys.stderr)
-    for ph in m["phases"]:
+    for ph in m.get("phases", []):
         ratio = f" ({ph['progress_ratio']:.0%} of commanded)" if ph["progress_ratio"] else ""
         print(f"  {ph['name']:<24s} {ph['mode']:<12s} progress {ph['progress_m']:.3f} m{ratio}")
+    for ev in m.get("events", []):
+        print(f"  t = {ev['t']:6.2f} s  {ev['what']}")
+    if "outcome" in m:
+        print(
+            f"  outcome: {m['outcome']}"
+            + (f" ({m['failure_cause']})" if m["failure_cause"] else "")
+        )
     print(
         f"{scenario.name}: recovered={m['recovered']}, sim {m['sim_seconds']:.1f} s in "
         f"{m['wall_seconds']:.1f} s -> {out}/metrics.json, log.csv, "
         + ", ".join(f.name for f in files)
         + (f", {m['video']}" if m.get("video") else "")
     )
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .io import prepare_out
+    from .sim.study import run_study, summary_table
+
+    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
+    if args.trials <= 0:
+        raise SnakeshapeError(f"--trials must be a positive integer, got {args.trials}")
+    if args.workers <= 0:
+        raise SnakeshapeError(f"--workers must be a positive integer, got {args.workers}")
+    out = prepare_out(args.out)
+    try:
+        summary = run_study(args.scenario, args.trials, args.seed, args.workers, out, methods,
+                            progress=not args.quiet)  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"snakeshape study: interrupted; finished trials are kept in {out}/trials "
+              "(run the same command again to continue)", file=sys.stderr)  # fmt: skip
+        return 130
+    print(summary_table(summary))
+    print(f"-> {out}/summary.json, summary.md, study.png")
     return 0
 
 
@@ -177,7 +219,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-recovery", action="store_true",
                    help="replace local body shape control by more shape shift")  # fmt: skip
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--seed", type=int, help="field scenarios: the step field's seed")
+    r.add_argument("--method", help="field scenarios: shape-shift | paper | auto")
     r.set_defaults(func=_cmd_run)
+    st = sub.add_parser("study", help="success-rate study over seeded step fields")
+    st.add_argument("scenario", help="a field scenario (e.g. step-field)")
+    st.add_argument("--trials", type=int, required=True, help="number of fields (seeds)")
+    st.add_argument("--seed", type=int, default=0, help="first seed")
+    st.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes")
+    st.add_argument("--methods", default="shape-shift,paper,auto", help="comma-separated")
+    st.add_argument("--out", required=True, help="output folder (resumes if it holds trials)")
+    st.add_argument("--quiet", action="store_true", help="no progress bar")
+    st.set_defaults(func=_cmd_study)
     e = sub.add_parser("export-model", help="write the robot's MJCF for MuJoCo's viewer")
     e.add_argument("--out", required=True, help="output .xml path")
     e.add_argument("--robot", help="robot parameter TOML (default: t2-snake-3.1)")

@@ -139,8 +139,15 @@ def plan_recovery(
     points: Sequence[StuckPoint],
     settings: PlannerSettings | None = None,
     exclude: Iterable[tuple[int, int, float]] = (),
+    up: np.ndarray | None = None,
 ) -> list[RecoveryPlan]:
-    """Ranked recovery plans for ``points`` (passing plans first, best first)."""
+    """Ranked recovery plans for ``points`` (passing plans first, best first).
+
+    Args:
+        up: the world's up direction in the head link's frame (from the head IMU:
+            ``R_head^T e_z``). Target points are then placed above the part in the
+            world's sense, not along a tilted Σ_base z; None assumes the head level.
+    """
     s = settings or PlannerSettings()
     if not points:
         raise SnakeshapeError("plan_recovery needs at least one stuck point")
@@ -155,16 +162,39 @@ def plan_recovery(
                 if key in banned or tried >= s.max_candidates:
                     continue
                 tried += 1
+                fwd, lift = _directions(robot, part, psi, up)
                 chord = (part.n_c - 3) * l  # the part after the pull shortens it by 2l
+
+                def at(frac: float, fwd=fwd, lift=lift, chord=chord, h=h) -> tuple:
+                    return tuple(float(c) for c in fwd * (frac * chord) + lift * h)
+
                 extras = tuple(
-                    (j, ((j - part.first_joint) * l * chord / ((part.n_c - 1) * l), 0.0, h))
+                    (j, at((j - part.first_joint) / (part.n_c - 1)))
                     for j in (stuck_joint(p) for p in points)
                     if part.first_joint < j < part.last_joint and j != part.middle_joint
                 )
-                ls = replace(s.base, target_point=(chord / 2, 0.0, h), extra_targets=extras)
+                ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
                 plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance))
     plans.sort(key=lambda p: (not p.passed, -p.clearance, p.joint_ratio))
     return plans
+
+
+def _directions(
+    robot: RobotParams, part: DeformingPart, psi: np.ndarray, up: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """In Σ_base: the unit chord toward the rear-end wheel, and the lift direction.
+
+    The lift is the world's up made orthogonal to the chord (Σ_base z when level).
+    """
+    pose = forward_kinematics(robot, psi)  # head frame
+    Rb = pose.link_rotations[part.first_joint - 1] @ np.diag([-1.0, -1.0, 1.0])
+    chord = Rb.T @ (pose.points[part.last_joint] - pose.points[part.first_joint])
+    fwd = chord / max(float(np.linalg.norm(chord)), 1e-9)
+    u = Rb.T @ (np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=float))
+    u = u - (u @ fwd) * fwd
+    nu = float(np.linalg.norm(u))
+    lift = u / nu if nu > 1e-6 else np.array([0.0, 0.0, 1.0])
+    return fwd, lift
 
 
 def paper_plan(

@@ -14,6 +14,10 @@ runs local body shape control, then resumes shape shift on the Eq. 17 curve:
   first and the next on the next event), checked by the kinematic preview; a plan
   that did not free the robot is not tried again at the same place.
 
+When no plan exists (a stuck point under the head or the tail link, which no
+deforming part can contain, or every candidate fails its preview) the operator
+keeps driving and the detector looks again after one window.
+
 A run ends when the tail passes the far edge of the field (crossed), at the time
 limit, when the robot tips over, or after ``max_recoveries``. A failed run is
 classified by cause (the paper's Fig. 12 cases and the others seen here).
@@ -77,14 +81,24 @@ class _Episode:
     start: float
 
 
-def _choose(method: str, sc: Scenario, psi: np.ndarray, report: StuckReport,
-            settings: AutonomySettings, tried: set) -> RecoveryPlan | None:  # fmt: skip
+def _choose(
+    method: str,
+    sc: Scenario,
+    psi: np.ndarray,
+    report: StuckReport,
+    settings: AutonomySettings,
+    tried: set,
+    up: np.ndarray,
+) -> RecoveryPlan | None:
     robot = sc.robot
+    if not report.points:
+        return None
     if method == "paper":
         return paper_plan(robot, report.points[0], settings.planner.base)
-    plans = plan_recovery(robot, psi, report.points, settings.planner, exclude=tried)
+    pl = settings.planner
+    plans = plan_recovery(robot, psi, report.points, pl, exclude=tried, up=up)
     if not plans and len(report.points) > 1:  # no single arch covers both: strongest first
-        plans = plan_recovery(robot, psi, report.points[:1], settings.planner, exclude=tried)
+        plans = plan_recovery(robot, psi, report.points[:1], pl, exclude=tried, up=up)
     passing = [p for p in plans if p.passed]
     return passing[0] if passing else None
 
@@ -187,11 +201,11 @@ def run_field(
                     break
                 if prev is not None and prev.plan is not None and settings.method == "auto":
                     tried.add(prev.plan.key)  # it did not free the robot here
-                plan = _choose(settings.method, sc, ctl.psi_cmd, rep, settings, tried)
-                if plan is None:
-                    outcome, cause = "failed", _cause(rep, prev, "no feasible plan")
-                    episodes.append(_Episode(rep, None, t))
-                    break
+                R_head = twin.data.xmat[twin.link_body_ids[0]].reshape(3, 3)
+                up = R_head.T @ np.array([0.0, 0.0, 1.0])  # what the head IMU gives
+                plan = _choose(settings.method, sc, ctl.psi_cmd, rep, settings, tried, up)
+                if plan is None:  # nothing passes: keep driving and look again later
+                    events.append((t, "no feasible plan"))
             episodes.append(_Episode(rep, plan, t))
             det.reset()
             if plan is None:  # shape shift only: keep pushing

@@ -14,6 +14,10 @@ policy does it from the terrain map and the head's measured pose:
   heading and the line to that point; κ_p = -κ_vertical (κ_p > 0 pitches the nose
   down), κ_y = κ_horizontal toward the centre line y = 0. Both are clipped to
   ``max_curvature_fraction`` of the limit curvature ψ_lim / 2l.
+* **Lane.** Like an operator picking a line, it drives along the straight lane
+  y = const (within ``lane_range``) whose left and right wheel tracks see the
+  smallest height differences (sum of squares along the terrain): a 180 mm step
+  between the left and right wheels tips the robot over.
 * **Speed.** Constant ``speed``.
 """
 
@@ -39,6 +43,8 @@ class OperatorSettings:
     track: float = 0.14
     max_curvature_fraction: float = 0.6
     resolution: float = 0.005
+    lane: float | None = None  # None: choose the lane from the terrain
+    lane_range: float = 0.18
 
     def __post_init__(self) -> None:
         for f in ("speed", "lookahead", "slope", "track", "max_curvature_fraction", "resolution"):
@@ -58,15 +64,36 @@ class TerrainOperator:
         self.robot = robot
         self.settings = s = settings or OperatorSettings()
         self.x = np.arange(x_range[0], x_range[1], s.resolution)
+        self.lane = s.lane if s.lane is not None else self._choose_lane(robot, terrain)
         h = np.zeros_like(self.x)
         for b in terrain.boxes:
-            if abs(b.y) - b.width / 2 <= s.track / 2:
+            if abs(b.y - self.lane) - b.width / 2 <= s.track / 2:
                 m = np.abs(self.x - b.x) <= b.length / 2
                 h[m] = np.maximum(h[m], b.height)
         self.ground = h
         self.path = self._dilate(h + robot.wheel_radius + s.clearance)
         self._ky_max = s.max_curvature_fraction * robot.max_yaw_curvature
         self._kp_max = s.max_curvature_fraction * robot.max_pitch_curvature
+
+    def _profile(self, terrain: Terrain, y: float) -> np.ndarray:
+        h = np.zeros_like(self.x)
+        for b in terrain.boxes:
+            if abs(y - b.y) <= b.width / 2:
+                m = np.abs(self.x - b.x) <= b.length / 2
+                h[m] = np.maximum(h[m], b.height)
+        return h
+
+    def _choose_lane(self, robot: RobotParams, terrain: Terrain) -> float:
+        s = self.settings
+        if not terrain.boxes:
+            return 0.0
+        lanes = np.arange(-s.lane_range, s.lane_range + 1e-9, 0.015)
+        lw = robot.wheel_offset
+        risk = []
+        for y in lanes:
+            diff = self._profile(terrain, y + lw) - self._profile(terrain, y - lw)
+            risk.append(float(np.sum(diff**2)) + 1e-3 * abs(y))
+        return float(lanes[int(np.argmin(risk))])
 
     def _dilate(self, z: np.ndarray) -> np.ndarray:
         s = self.settings
@@ -92,7 +119,7 @@ class TerrainOperator:
         dz = self.path_height(head[0] + L) - head[2]
         a_v = math.atan2(dz, L) - pitch
         kp = -2.0 * math.sin(a_v) / math.hypot(L, dz)
-        a_h = math.atan2(-head[1], L) - yaw
+        a_h = math.atan2(self.lane - head[1], L) - yaw
         ky = 2.0 * math.sin(a_h) / L
         return (
             s.speed,
