@@ -5,7 +5,8 @@
 * ``pinocchio``: the same step on a Pinocchio chain model (forward kinematics,
   joint Jacobians, kinematic Hessians), needs ``pip install -e .[benchmark]``;
 * ``snakeshape``: :meth:`LocalController.step` (scalar FK, O(n_c) ∇V2 without
-  forming ∂J/∂ψ, eigen-decomposed damped J†).
+  forming ∂J/∂ψ, eigen-decomposed damped J†), with its numpy backend and its
+  compiled numba backend (``pip install -e .[fast]``).
 
 All three use a = (1.5, 1e-3, 2.0) so the V2 term (and so ∂J/∂ψ) is exercised, and
 the script checks they compute the same u before timing.
@@ -29,7 +30,7 @@ W = EvaluationWeights(1.5, 1e-3, 2.0, 0.5)
 settings = LocalSettings(weights=W, sigma_eps=1e-6)
 q0 = np.zeros(9)
 q0[[1, 2, 4, 5, 6]] = [0.05, 0.25, -0.5, -0.05, 0.25]
-ctl = LocalController(part, settings, q0)
+ctl = LocalController(part, settings, q0, backend="numpy")
 rng = np.random.default_rng(0)
 q = q0 + 0.05 * rng.standard_normal(9)
 t = 2.0
@@ -42,6 +43,16 @@ tgt = ctl.trajectory.at(t)
 
 def snakeshape_step():
     return ctl.step(q, t).u
+
+
+def make_numba_step():
+    fast = LocalController(part, settings, q0, backend="numba")
+    fast.step(q, t)  # compile (or load the cache)
+
+    def step():
+        return fast.step(q, t).u
+
+    return step
 
 
 # ----------------------------------------------------------------- plain numpy
@@ -146,10 +157,16 @@ if __name__ == "__main__":
         fns["pinocchio"] = make_pinocchio_step()
     except ImportError:
         print("(pinocchio not installed: pip install -e .[benchmark] to compare against it)")
-    fns["snakeshape LocalController.step"] = snakeshape_step
+    fns["snakeshape (numpy backend)"] = snakeshape_step
+    try:
+        fns["snakeshape (numba backend)"] = make_numba_step()
+    except Exception as exc:
+        print(f"(numba backend unavailable: {exc}; pip install -e .[fast])")
     s = ctl.step(q, t)
     ref = s.u_ctrl + s.u_evl  # before the servo speed limit, which the others lack
-    for name, f in list(fns.items())[:-1]:
+    for name, f in fns.items():
+        if name.startswith("snakeshape"):
+            continue
         err = np.max(np.abs(f() - ref))
         assert err < 1e-5, f"{name} disagrees with snakeshape: {err}"
     res = per_call_us(fns, number=100)

@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import _kernels
 from .deforming import DeformingPart, PartState, part_state
 from .errors import SnakeshapeError, require_finite, require_positive
 from .evaluation import EvaluationWeights, _trace_terms, v1_and_grad, v3_and_grad
@@ -136,9 +137,20 @@ class LocalStep(NamedTuple):
 
 
 class LocalController:
-    """The control law of Eq. 7-9 for one deforming part and one target trajectory."""
+    """The control law of Eq. 7-9 for one deforming part and one target trajectory.
 
-    def __init__(self, part: DeformingPart, settings: LocalSettings, psi_c0: ArrayLike):
+    Args:
+        backend: ``"numpy"``, ``"numba"`` (compiled, needs ``snakeshape[fast]``) or
+            ``"auto"`` (numba when installed). Both compute the same u.
+    """
+
+    def __init__(
+        self,
+        part: DeformingPart,
+        settings: LocalSettings,
+        psi_c0: ArrayLike,
+        backend: str = "auto",
+    ):
         self.part = part
         self.settings = settings
         psi0 = np.asarray(psi_c0, dtype=float)
@@ -155,11 +167,35 @@ class LocalController:
                     f"({part.first_joint + 1}..{part.last_joint})"
                 )
             self._extras.append((k, np.asarray(point, dtype=float)))
+        if backend not in ("auto", "numpy", "numba"):
+            raise SnakeshapeError(f"backend must be auto, numpy or numba, got {backend!r}")
+        if backend == "numba" and not _kernels.AVAILABLE:
+            raise SnakeshapeError("backend 'numba' needs numba: pip install 'snakeshape[fast]'")
+        self.backend = "numba" if backend != "numpy" and _kernels.AVAILABLE else "numpy"
+        self._t_idx = np.array([part.middle_index] + [k for k, _ in self._extras], dtype=np.int64)
+        self._t_pts = np.array([self._target] + [p for _, p in self._extras], dtype=float)
+
+    def _step_compiled(self, psi_c: np.ndarray, t: float) -> LocalStep:
+        s, w, tr = self.settings, self.settings.weights, self.trajectory
+        u, uc, ue, e, r, axes, frames, J, o = _kernels.local_step(
+            psi_c, self.part.robot.link_length, self._K, float(s.k_v), float(w.a1),
+            float(w.a2), float(w.a3), float(w.psi_th), float(s.sigma_eps),
+            float(s.damping_max), float(self._speed_limit), self._t_idx, self._t_pts,
+            tr.p0, tr.p_mid, tr.p_end, tr.R0, tr.phi, float(tr.T), float(t),
+        )  # fmt: skip
+        if not math.isfinite(o[8]):
+            raise SnakeshapeError("local control produced a non-finite joint speed")
+        st = PartState(r, axes, frames, r[-1], frames[-1], J)
+        return LocalStep(u, e, st, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], uc, ue)
 
     def step(self, psi_c: ArrayLike, t: float) -> LocalStep:
         """The joint speeds u at configuration ``psi_c`` and time ``t`` since the switch."""
         s = self.settings
         psi_c = np.asarray(psi_c, dtype=float)
+        if self.backend == "numba":
+            if psi_c.shape != (self.part.n_c,):
+                raise SnakeshapeError(f"psi_c must have shape ({self.part.n_c},)")
+            return self._step_compiled(np.ascontiguousarray(psi_c), float(t))
         st = part_state(self.part, psi_c)
         tgt = self.trajectory.at(t)
         e = np.empty(6)
