@@ -12,12 +12,12 @@ def test_single_point_plan_covers_and_lifts_it(robot):
     pt = StuckPoint(4, 5, (9, 10), 40.0)
     plans = plan_recovery(robot, np.zeros(17), [pt], FAST)
     best = plans[0]
-    assert best.passed and best.clearance >= 0.04
+    assert best.passed and best.clearance >= FAST.min_clearance
     assert best.part.front_wheel <= 4 and best.part.rear_wheel >= 5
     assert best.part.first_joint < stuck_joint(pt) < best.part.last_joint
-    # ranked: passing plans first, larger lift first among them
+    # ranked: passing plans first, the lowest sufficient arch first among them
     lifts = [p.clearance for p in plans if p.passed]
-    assert lifts == sorted(lifts, reverse=True)
+    assert lifts == sorted(lifts)
     # excluding the best yields a different one
     again = plan_recovery(robot, np.zeros(17), [pt], FAST, exclude=[best.key])
     assert again[0].key != best.key
@@ -42,7 +42,7 @@ def test_two_points_in_one_arch(robot):
     assert best.passed
     joints = {j for j, _ in best.settings.extra_targets}
     assert {7, 11} - {best.part.middle_joint} <= joints
-    assert best.clearance >= 0.04  # both stuck points rise
+    assert best.clearance >= FAST.min_clearance  # both stuck points rise
 
 
 def test_points_no_part_can_cover(robot):

@@ -14,7 +14,8 @@ same automatically:
 2. **Preview.** Each candidate runs the kinematic preview from the commanded shape.
 3. **Choice.** A candidate passes with no flag (joint limit, excessive input,
    singularity, target below base) and a lift of at least ``min_clearance`` at
-   every stuck point; passing candidates are ranked by lift, then joint margin.
+   every stuck point; passing candidates are ranked lowest arch first (a tall arch
+   on uneven ground tips the robot over), then by joint margin.
 
 :func:`paper_plan` is the paper's fixed setting for comparison: the span of
 Exp. 4.1 (four wheel intervals, the stuck interval second) and p_st = (0.25, 0, 0.25).
@@ -42,7 +43,7 @@ class PlannerSettings:
 
     spans: tuple[int, ...] = (4, 3, 5)
     heights: tuple[float, ...] = (0.25, 0.15)
-    min_clearance: float = 0.04
+    min_clearance: float = 0.06
     max_candidates: int = 16
     base: LocalSettings = field(default_factory=LocalSettings)
 
@@ -175,7 +176,9 @@ def plan_recovery(
                 )
                 ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
                 plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance))
-    plans.sort(key=lambda p: (not p.passed, -p.clearance, p.joint_ratio))
+    # the lowest arch that clears the stuck point(s) first: a tall arch on uneven ground
+    # tips the robot over (seen in the step-field study), then the joint margin
+    plans.sort(key=lambda p: (not p.passed, p.clearance, p.joint_ratio))
     return plans
 
 
