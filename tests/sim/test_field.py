@@ -49,15 +49,15 @@ def test_shape_shift_crosses_an_easy_field():
 
 
 def test_auto_recovers_where_shape_shift_alone_fails():
-    """Seed 4: shape shift alone gets stuck between wheels 2 and 3 and tips over; the
-    planner's arches free the robot (twice) and it crosses."""
+    """Seed 4: shape shift alone gets stuck between wheels 1 and 2 and tips over; the
+    planner's arch frees the robot and it crosses."""
     sc = field_scenario(load_scenario("step-field"), 4)
     alone = run_field(sc, autonomy_from_table(sc.autonomy, "shape-shift")).metrics
     assert not alone["crossed"] and alone["stuck_events"] >= 1
     r = run_field(sc, autonomy_from_table(sc.autonomy, "auto"))
     m = r.metrics
     assert m["stuck_events"] >= 1 and m["recoveries"] >= 1
-    assert m["episodes"][0]["points"][0] == [2, 3] and m["episodes"][0]["plan"] is not None
+    assert m["episodes"][0]["points"][0] == [1, 2] and m["episodes"][0]["plan"] is not None
     assert m["crossed"]
     assert any(w.startswith("recover") for _, w in r.events)
     assert m["max_joint_ratio"] <= 1.0

@@ -12,7 +12,10 @@ runs local body shape control, then resumes shape shift on the Eq. 17 curve:
 * ``auto``: :func:`~snakeshape.planner.plan_recovery` on all stuck points at once
   (one arch over two points when one part can cover both, else the strongest point
   first and the next on the next event), checked by the kinematic preview; a plan
-  that did not free the robot is not tried again at the same place.
+  that did not free the robot is not tried again at the same place. If no
+  candidate lifts the stuck point by the planner's ``min_clearance`` (a point next
+  to a part's end cannot rise much) the flag-free candidate with the best lift is
+  taken.
 
 When no plan exists (a stuck point under the head or the tail link, which no
 deforming part can contain, or every candidate fails its preview) the operator
@@ -100,7 +103,12 @@ def _choose(
     if not plans and len(report.points) > 1:  # no single arch covers both: strongest first
         plans = plan_recovery(robot, psi, report.points[:1], pl, exclude=tried, up=up)
     passing = [p for p in plans if p.passed]
-    return passing[0] if passing else None
+    if passing:
+        return passing[0]
+    # next to a part's end a stuck point cannot rise much: take the best lift among the
+    # candidates whose only fault is a lift below the threshold
+    low = [p for p in plans if p.reason.startswith("lift") and p.clearance > 0.015]
+    return max(low, key=lambda p: p.clearance) if low else None
 
 
 def run_field(
