@@ -87,13 +87,18 @@ def curve_spec_from_dict(data: dict[str, Any]) -> CurveSpec:
     return CurveSpec(robot, curve, s_head)
 
 
-def load_curve_spec(path: str | Path) -> CurveSpec:
-    """Read a curve spec TOML file (errors name the file and the field)."""
+def load_spec(path: str | Path, parse: Any) -> Any:
+    """Read a TOML spec and parse it; errors name the file and the field."""
     data = load_toml_file(path)
     try:
-        return curve_spec_from_dict(data)
+        return parse(data)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+
+
+def load_curve_spec(path: str | Path) -> CurveSpec:
+    """Read a curve spec TOML file."""
+    return load_spec(path, curve_spec_from_dict)
 
 
 # ------------------------------------------------------------------ preview
@@ -214,8 +219,5 @@ def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
 
 
 def load_preview_spec(path: str | Path) -> PreviewSpec:
-    data = load_toml_file(path)
-    try:
-        return preview_spec_from_dict(data)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    """Read a preview spec TOML file."""
+    return load_spec(path, preview_spec_from_dict)

@@ -13,7 +13,8 @@ def test_builtin_scenarios_load():
     names = builtin_scenarios()
     assert {"stuck-initial", "flat"} <= set(names)
     for n in names:
-        assert load_scenario(n).phases
+        sc = load_scenario(n)
+        assert sc.phases or sc.autonomy is not None
 
 
 def test_stuck_initial_recovers():

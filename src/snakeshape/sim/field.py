@@ -41,10 +41,9 @@ from ..io import write_json
 from ..planner import PlannerSettings, RecoveryPlan, paper_plan, plan_recovery
 from ..stuck import StuckDetector, StuckReport, StuckRule
 from .operator import OperatorSettings, TerrainOperator
-from .runner import RunLog, RunResult, _CsvLog, _record
+from .runner import RunResult, _record, finish_video, start_run
 from .scenario import Scenario
 from .terrain import random_step_field
-from .twin import MujocoRobot
 
 METHODS = ("shape-shift", "paper", "auto")
 
@@ -121,24 +120,12 @@ def run_field(
     """Cross ``scenario``'s terrain under ``settings``; returns metrics, log and events."""
     sc = scenario
     robot = sc.robot
-    twin = MujocoRobot(robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw,
-                       sc.initial_joint_angles, sc.period)  # fmt: skip
+    twin, recorder, video_error, csvlog, log = start_run(sc, out, video)
     op = TerrainOperator(robot, sc.terrain, settings.operator)
     det = StuckDetector(settings.rule, sc.period)
     ctl = SnakeController.from_joint_angles(robot, sc.initial_joint_angles, sc.period)
     far_edge = max((b.x + b.length / 2 for b in sc.terrain.boxes), default=0.0)
     goal_x = far_edge + settings.clear_margin
-    recorder = None
-    video_error = None
-    if video and out is not None:
-        from .video import VideoRecorder
-
-        try:
-            recorder = VideoRecorder(twin.model)
-        except SimulationError as exc:
-            video_error = str(exc)
-    csvlog = _CsvLog(out / "log.csv", robot) if out is not None else None
-    log = RunLog()
     events: list[tuple[float, str]] = []
     episodes: list[_Episode] = []
     spans: list[tuple[str, str, float, float]] = []
@@ -242,15 +229,7 @@ def run_field(
         metrics = _metrics(sc, settings, arrays, episodes, outcome, cause, goal_x, twin)
         metrics.update(wall_seconds=time.perf_counter() - wall0, sim_seconds=float(twin.data.time),
                        error=error, events=[{"t": te, "what": w} for te, w in events])  # fmt: skip
-        video_path = None
-        if recorder is not None and out is not None:
-            try:
-                video_path = recorder.write(out / "run.mp4")
-                recorder.write_frame(out / "snapshot.png")
-            except SimulationError as exc:
-                video_error = str(exc)
-            finally:
-                recorder.close()
+        video_path, video_error = finish_video(recorder, out, None, video_error)
         metrics["video"] = video_path.name if video_path else None
         metrics["video_error"] = video_error
         if out is not None:

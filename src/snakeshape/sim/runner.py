@@ -71,6 +71,37 @@ class _CsvLog:
         self.f.close()
 
 
+def start_run(sc: Scenario, out: Path | None, video: bool):
+    """The twin, the video recorder (or why there is none), the CSV log and the log."""
+    twin = MujocoRobot(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw,
+                       sc.initial_joint_angles, sc.period)  # fmt: skip
+    recorder = None
+    video_error = None
+    if video and out is not None:
+        from .video import VideoRecorder
+
+        try:
+            recorder = VideoRecorder(twin.model)
+        except SimulationError as exc:
+            video_error = str(exc)
+    csvlog = _CsvLog(out / "log.csv", sc.robot) if out is not None else None
+    return twin, recorder, video_error, csvlog, RunLog()
+
+
+def finish_video(recorder, out: Path | None, snapshot: int | None, video_error: str | None):
+    """Write ``run.mp4`` and ``snapshot.png``; returns (video path or None, error or None)."""
+    if recorder is None or out is None:
+        return None, video_error
+    try:
+        path = recorder.write(out / "run.mp4")
+        recorder.write_frame(out / "snapshot.png", snapshot)
+        return path, video_error
+    except SimulationError as exc:
+        return None, str(exc)
+    finally:
+        recorder.close()
+
+
 @dataclass
 class RunResult:
     metrics: dict[str, Any]
@@ -90,20 +121,8 @@ def run_scenario(
     """Run ``scenario`` in the twin; write ``log.csv``, ``metrics.json`` (and video) to ``out``."""
     sc = scenario if recovery else scenario.without_recovery()
     robot = sc.robot
-    twin = MujocoRobot(robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw,
-                       sc.initial_joint_angles, sc.period)  # fmt: skip
+    twin, recorder, video_error, csvlog, log = start_run(sc, out, video)
     wall0 = time.perf_counter()
-    recorder = None
-    video_error = None
-    if video and out is not None:
-        from .video import VideoRecorder
-
-        try:
-            recorder = VideoRecorder(twin.model)
-        except SimulationError as exc:
-            video_error = str(exc)
-    csvlog = _CsvLog(out / "log.csv", robot) if out is not None else None
-    log = RunLog()
     spans: list[tuple[str, str, float, float]] = []
     total_steps = sum(int(round(p.duration / sc.period)) for p in sc.phases)
     bar = None
@@ -155,15 +174,7 @@ def run_scenario(
         metrics["sim_seconds"] = float(twin.data.time)
         metrics["real_time_factor"] = metrics["sim_seconds"] / max(metrics["wall_seconds"], 1e-9)
         metrics["error"] = error
-        video_path = None
-        if recorder is not None and out is not None:
-            try:
-                video_path = recorder.write(out / "run.mp4")
-                recorder.write_frame(out / "snapshot.png", snapshot)
-            except SimulationError as exc:
-                video_error = str(exc)
-            finally:
-                recorder.close()
+        video_path, video_error = finish_video(recorder, out, snapshot, video_error)
         metrics["video"] = str(video_path.name) if video_path else None
         metrics["video_error"] = video_error
         if out is not None:
