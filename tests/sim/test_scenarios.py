@@ -97,3 +97,13 @@ def test_scenario_errors(tmp_path):
     p.write_text("[[phases]]\nmode = 'local'\nduration = 1.0\nfront_wheel = 3\nrear_wheel = 4\n")
     with pytest.raises(ConfigError, match="at least 6 joints"):
         load_scenario(str(p))
+
+
+def test_single_step_is_climbed():
+    from snakeshape.sim.field import autonomy_from_table, run_field
+
+    sc = load_scenario("step")
+    r = run_field(sc, autonomy_from_table(sc.autonomy))
+    assert r.metrics["crossed"]
+    tail = r.log["points"][-1][-1]
+    assert tail[0] > 0.3 and tail[2] > 0.09  # the tail wheel's axle is on the top
