@@ -15,9 +15,10 @@ def test_single_point_plan_covers_and_lifts_it(robot):
     assert best.passed and best.clearance >= FAST.min_clearance
     assert best.part.front_wheel <= 4 and best.part.rear_wheel >= 5
     assert best.part.first_joint < stuck_joint(pt) < best.part.last_joint
-    # ranked: passing plans first, the lowest sufficient arch first among them
-    lifts = [p.clearance for p in plans if p.passed]
-    assert lifts == sorted(lifts)
+    # ranked: passing plans first; the paper's span, the stuck point centred, first
+    passed = [p.passed for p in plans]
+    assert passed == sorted(passed, reverse=True)
+    assert (best.part.front_wheel, best.part.rear_wheel) == (3, 7)
     # excluding the best yields a different one
     again = plan_recovery(robot, np.zeros(17), [pt], FAST, exclude=[best.key])
     assert again[0].key != best.key

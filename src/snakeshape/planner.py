@@ -7,15 +7,16 @@ same automatically:
 1. **Candidates.** Every deforming part of ``spans`` wheel intervals whose range
    covers the stuck interval(s), with the middle joint's target point above the
    chord of the part at each height in ``heights`` (Σ_base: x half the shortened
-   chord, as the paper's (0.25, 0, 0.25) for wheels 3-7) and one extra target point
-   above each stuck point (METHOD §4b: lift comes from the pull, p_st picks the
-   direction, so the extra target puts the arch's peak over the stuck point). Two
-   stuck points inside one part give one arch over both (two extra targets).
+   chord, as the paper's (0.25, 0, 0.25) for wheels 3-7). Two stuck points inside
+   one part get one arch over both: an extra target point above each (V3 summed
+   over target points). Options: ``extra_single`` puts an extra target over a
+   single stuck point too; ``world_up`` lifts along the world's up (from the head
+   IMU) instead of Σ_base z. Both crossed fewer fields in the step-field study.
 2. **Preview.** Each candidate runs the kinematic preview from the commanded shape.
 3. **Choice.** A candidate passes with no flag (joint limit, excessive input,
    singularity, target below base) and a lift of at least ``min_clearance`` at
-   every stuck point; passing candidates are ranked lowest arch first (a tall arch
-   on uneven ground tips the robot over), then by joint margin.
+   every stuck point; the first passing candidate in candidate order wins: the
+   span of Exp. 4.1 first, the stuck point centred in the part.
 
 :func:`paper_plan` is the paper's fixed setting for comparison: the span of
 Exp. 4.1 (four wheel intervals, the stuck interval second) and p_st = (0.25, 0, 0.25).
@@ -45,6 +46,8 @@ class PlannerSettings:
     heights: tuple[float, ...] = (0.25, 0.15)
     min_clearance: float = 0.06
     max_candidates: int = 16
+    extra_single: bool = False  # an extra target point over a single stuck point too
+    world_up: bool = False  # lift along the world's up (head IMU) instead of Σ_base z
     base: LocalSettings = field(default_factory=LocalSettings)
 
     def __post_init__(self) -> None:
@@ -94,9 +97,11 @@ def _covering_parts(
         b = a + span
         if a <= lo and hi <= b and b <= n - 1:
             parts.append(DeformingPart(robot, a, b))
-    # the stuck interval as close to the middle as possible first
+    # the stuck interval as close to the middle as possible first; on a tie, the part
+    # reaching further back (as the paper's wheels 3-7 for a stuck point at 4-5)
     mid = 0.5 * (lo + hi)
-    return sorted(parts, key=lambda p: abs(0.5 * (p.front_wheel + p.rear_wheel) - mid))
+    return sorted(parts, key=lambda p: (abs(0.5 * (p.front_wheel + p.rear_wheel) - mid),
+                                        -p.rear_wheel))  # fmt: skip
 
 
 def _lift(robot: RobotParams, part: DeformingPart, psi0: np.ndarray, psi1: np.ndarray,
@@ -163,22 +168,27 @@ def plan_recovery(
                 if key in banned or tried >= s.max_candidates:
                     continue
                 tried += 1
-                fwd, lift = _directions(robot, part, psi, up)
+                fwd, lift = _directions(robot, part, psi, up if s.world_up else None)
                 chord = (part.n_c - 3) * l  # the part after the pull shortens it by 2l
 
                 def at(frac: float, fwd=fwd, lift=lift, chord=chord, h=h) -> tuple:
                     return tuple(float(c) for c in fwd * (frac * chord) + lift * h)
 
-                extras = tuple(
-                    (j, at((j - part.first_joint) / (part.n_c - 1)))
-                    for j in (stuck_joint(p) for p in points)
-                    if part.first_joint < j < part.last_joint and j != part.middle_joint
+                extras = (
+                    tuple(
+                        (j, at((j - part.first_joint) / (part.n_c - 1)))
+                        for j in (stuck_joint(p) for p in points)
+                        if part.first_joint < j < part.last_joint and j != part.middle_joint
+                    )
+                    if (len(points) > 1 or s.extra_single)
+                    else ()
                 )
                 ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
                 plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance))
-    # the lowest arch that clears the stuck point(s) first: a tall arch on uneven ground
-    # tips the robot over (seen in the step-field study), then the joint margin
-    plans.sort(key=lambda p: (not p.passed, p.clearance, p.joint_ratio))
+    # passing plans first, in candidate order: the paper's span first, the stuck point
+    # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
+    # fields in the step-field study: other spans tipped the robot over.)
+    plans.sort(key=lambda p: not p.passed)
     return plans
 
 
