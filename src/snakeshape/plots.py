@@ -164,7 +164,11 @@ def progress_figure(
     ax.plot(t, distance, color="tab:red", lw=1.5, label="robot head")
     if com_distance is not None:
         ax.plot(t, com_distance, color="tab:orange", lw=1, label="centre of mass")
-    for te, label in events:
+    merged: dict[float, list[str]] = {}
+    for te, label in events:  # one label per instant ("stuck 1-2, recover 1-5")
+        merged.setdefault(round(te, 3), []).append(label)
+    for te, labels in merged.items():
+        label = ", ".join(labels)
         for a in axes[:, 0]:
             a.axvline(te, color="tab:purple", lw=0.8, ls=":")
         ax.text(te, 0.02, label, transform=ax.get_xaxis_transform(), fontsize=6,

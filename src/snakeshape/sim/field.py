@@ -168,6 +168,7 @@ def run_field(
             twin.advance()
             reading = twin.read()
             _record(log, csvlog, twin, reading, cmd, len(episodes))
+            log.add(commanded=commanded)
             if recorder is not None:
                 recorder.capture(twin.data, twin.com())
             if bar is not None:

@@ -26,11 +26,14 @@ def write_report(result: RunResult, scenario: Scenario, out: Path) -> list[Path]
     t = log["t"]
     files: list[Path] = []
     period = scenario.period
-    cmd_speed = np.zeros_like(t)
-    for i, ph in enumerate(scenario.phases):
-        if ph.mode == "shape_shift":
-            cmd_speed[log["phase"] == i] = ph.v_c
-    commanded = np.cumsum(cmd_speed) * period
+    if "commanded" in log:  # field runs log the operator's commanded travel
+        commanded = log["commanded"]
+    else:
+        cmd_speed = np.zeros_like(t)
+        for i, ph in enumerate(scenario.phases):
+            if ph.mode == "shape_shift":
+                cmd_speed[log["phase"] == i] = ph.v_c
+        commanded = np.cumsum(cmd_speed) * period
     p = out / "progress.png"
     events = [(float(te), lab) for te, lab in result.events] if hasattr(result, "events") else []
     progress_figure(p, t, log["distance"], commanded, result.phase_spans, log["com_distance"],
