@@ -45,7 +45,8 @@ class CurvatureSource(Protocol):
 
 
 class Piece(Protocol):
-    length: float
+    @property
+    def length(self) -> float: ...
 
     def kappa(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 

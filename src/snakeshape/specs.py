@@ -168,8 +168,9 @@ def local_settings_from_table(table: Any, where: str = "local") -> Any:
         raise ConfigError(f"{where}.weights must be [a1, a2, a3], got {w!r}")
     try:
         kw["weights"] = EvaluationWeights(
-            *(float(x) for x in w), psi_th=_number(table, "psi_th", where, 0.5)
-        )
+            a1=float(w[0]), a2=float(w[1]), a3=float(w[2]),
+            psi_th=_number(table, "psi_th", where, 0.5),
+        )  # fmt: skip
         return LocalSettings(**kw)
     except (SnakeshapeError, TypeError, ValueError) as exc:
         raise ConfigError(f"[{where}]: {exc}") from None

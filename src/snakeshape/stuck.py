@@ -104,6 +104,7 @@ class StuckDetector:
         self.rule = rule or StuckRule()
         self.period = require_positive("period", period)
         n = max(2, int(round(self.rule.window / self.period)))
+        self._n = n
         self._cmd: deque[float] = deque(maxlen=n)
         self._meas: deque[float] = deque(maxlen=n)
 
@@ -120,7 +121,7 @@ class StuckDetector:
         roll = abs(head_roll(reading.imu_quat))
         if roll > r.max_roll:
             return StuckReport(reading.time, (), 0.0, 0.0, True)
-        if len(self._cmd) < self._cmd.maxlen:
+        if len(self._cmd) < self._n:
             return None
         dc = self._cmd[-1] - self._cmd[0]
         if dc <= 1e-6:

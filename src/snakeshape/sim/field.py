@@ -140,7 +140,8 @@ def run_field(
     commanded = 0.0
     mode_start, mode_name = 0.0, ("drive", "shape_shift")
     blank_until = 0.0
-    outcome, cause = "time limit", "time limit"
+    outcome: str = "time limit"
+    cause: str | None = "time limit"
     error = None
     local_end = 0.0
     try:

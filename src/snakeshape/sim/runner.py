@@ -232,7 +232,7 @@ def compute_metrics(
     dist = log["distance"]
     cdist = log["com_distance"]
     phase_idx = log["phase"]
-    phases = []
+    phases: list[dict[str, Any]] = []
     for i, ph in enumerate(sc.phases):
         sel = np.flatnonzero(phase_idx == i)
         if sel.size == 0:

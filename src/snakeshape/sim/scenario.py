@@ -90,8 +90,12 @@ class Scenario:
 def _terrain_params(table: Any) -> dict[str, Any]:
     if not isinstance(table, dict) or table.get("kind") != "step-field":
         return {}
-    return {k: (int(v) if k in ("seed", "rows", "cols", "max_level") else float(v))
-            for k, v in table.items() if k not in ("kind", "boxes")}  # fmt: skip
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if k in ("kind", "boxes"):
+            continue
+        out[k] = int(v) if k in ("seed", "rows", "cols", "max_level") else float(v)
+    return out
 
 
 def _terrain(table: Any) -> Terrain:
@@ -114,9 +118,7 @@ def _terrain(table: Any) -> Terrain:
         elif kind == "step-field":
             check_keys(t, {"seed", "x0", "rows", "cols", "cell", "step", "max_difference",
                            "max_level"}, "[terrain] (step-field)")  # fmt: skip
-            kw = {k: (int(v) if k in ("seed", "rows", "cols", "max_level") else float(v))
-                  for k, v in t.items()}  # fmt: skip
-            base = random_step_field(**kw)
+            base = random_step_field(**_terrain_params(table))
         else:
             raise ConfigError(
                 f"[terrain].kind must be one of flat, belly-box, step, step-field; got {kind!r}"
@@ -126,8 +128,11 @@ def _terrain(table: Any) -> Terrain:
             if not isinstance(b, dict):
                 raise ConfigError(f"terrain.boxes[{i}] must be a table")
             check_keys(b, {"x", "y", "length", "width", "height", "name"}, f"terrain.boxes[{i}]")
-            extra.append(Box(**{k: (v if k == "name" else _number(b, k, f"terrain.boxes[{i}]"))
-                                for k, v in b.items()}))  # fmt: skip
+            kw: dict[str, Any] = {
+                k: (v if k == "name" else _number(b, k, f"terrain.boxes[{i}]"))
+                for k, v in b.items()
+            }
+            extra.append(Box(**kw))
     except SnakeshapeError as exc:
         if isinstance(exc, ConfigError):
             raise

@@ -61,17 +61,17 @@ class MujocoRobot:
             mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, f"j{k}") for k in range(1, robot.n_joints + 1)
         ]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
-        self._sens = {}
+        sens: dict[str, list[int]] = {}
         for name in ("q", "dq", "wv", "wt", "belly", "acc", "gyro", "quat"):
-            self._sens[name] = []
+            sens[name] = []
         for i in range(m.nsensor):
             nm = mj.mj_id2name(m, mj.mjtObj.mjOBJ_SENSOR, i)
             adr, dim = m.sensor_adr[i], m.sensor_dim[i]
             mt = re.match(r"^([a-z]+?)\d", nm)
             key = mt.group(1) if mt else nm
-            if key in self._sens:
-                self._sens[key].extend(range(adr, adr + dim))
-        self._sens = {k: np.array(v, dtype=int) for k, v in self._sens.items()}
+            if key in sens:
+                sens[key].extend(range(adr, adr + dim))
+        self._sens = {k: np.array(v, dtype=int) for k, v in sens.items()}
         self._nj = robot.n_joints
         self._n = n
         body = {mj.mj_id2name(m, mj.mjtObj.mjOBJ_BODY, b): b for b in range(m.nbody)}
