@@ -42,8 +42,7 @@ from ..planner import PlannerSettings, RecoveryPlan, paper_plan, plan_recovery
 from ..stuck import StuckDetector, StuckReport, StuckRule
 from .operator import OperatorSettings, TerrainOperator
 from .runner import RunResult, _record, finish_video, start_run
-from .scenario import Scenario
-from .terrain import random_step_field
+from .scenario import GENERATORS, Scenario
 
 METHODS = ("shape-shift", "paper", "auto")
 
@@ -278,11 +277,16 @@ def _metrics(sc, settings, log, episodes, outcome, cause, goal_x, twin) -> dict[
 
 def field_scenario(base: Scenario, seed: int) -> Scenario:
     """``base`` with its step field regenerated for ``seed``."""
-    if not base.terrain.kind.startswith("step-field"):
-        raise SnakeshapeError(f"scenario {base.name} has no step field to reseed")
-    kw = dict(base.terrain_params) if getattr(base, "terrain_params", None) else {}
-    kw["seed"] = int(seed)
-    return replace(base, terrain=random_step_field(**kw), name=f"{base.name.split('@')[0]}@{seed}")
+    kind = next((k for k in GENERATORS if base.terrain.kind.startswith(k)), None)
+    if kind is None:
+        raise SnakeshapeError(f"scenario {base.name} has no seeded terrain to reseed")
+    kw = {**base.terrain_params, "seed": int(seed)}
+    terrain = GENERATORS[kind](**kw)
+    sc = replace(base, terrain=terrain, name=f"{base.name.split('@')[0]}@{seed}")
+    if kind == "belly-random":  # the straight robot rests on its obstacles
+        top = max(b.height for b in terrain.boxes) + sc.sim.link_height / 2 + 0.002
+        sc = replace(sc, head_position=(sc.head_position[0], sc.head_position[1], top))
+    return sc
 
 
 def autonomy_from_table(

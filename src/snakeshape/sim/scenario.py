@@ -16,7 +16,15 @@ from ..local_control import LocalSettings
 from ..robot import RobotParams, load_toml_file, robot_from_spec
 from ..specs import _number, check_keys, joint_vector_from_spec, local_settings_from_table
 from .model import SimParams
-from .terrain import Box, Terrain, belly_box, flat, random_step_field, single_step
+from .terrain import (
+    Box,
+    Terrain,
+    belly_box,
+    flat,
+    random_belly_obstacles,
+    random_step_field,
+    single_step,
+)
 
 MODES = ("shape_shift", "local")
 
@@ -87,14 +95,19 @@ class Scenario:
         return self.settle + sum(p.duration for p in self.phases)
 
 
+INT_KEYS = ("seed", "rows", "cols", "max_level", "first_joint", "last_joint")
+GENERATORS = {"step-field": random_step_field, "belly-random": random_belly_obstacles}
+
+
 def _terrain_params(table: Any) -> dict[str, Any]:
-    if not isinstance(table, dict) or table.get("kind") != "step-field":
+    """The keyword arguments of a seeded terrain generator (to reseed it later)."""
+    if not isinstance(table, dict) or table.get("kind") not in GENERATORS:
         return {}
     out: dict[str, Any] = {}
     for k, v in table.items():
         if k in ("kind", "boxes"):
             continue
-        out[k] = int(v) if k in ("seed", "rows", "cols", "max_level") else float(v)
+        out[k] = int(v) if k in INT_KEYS else float(v)
     return out
 
 
@@ -119,9 +132,15 @@ def _terrain(table: Any) -> Terrain:
             check_keys(t, {"seed", "x0", "rows", "cols", "cell", "step", "max_difference",
                            "max_level"}, "[terrain] (step-field)")  # fmt: skip
             base = random_step_field(**_terrain_params(table))
+        elif kind == "belly-random":
+            check_keys(t, {"seed", "link_length", "first_joint", "last_joint", "two_probability",
+                           "min_height", "max_height", "min_length", "max_length", "width"},
+                       "[terrain] (belly-random)")  # fmt: skip
+            base = random_belly_obstacles(**_terrain_params(table))
         else:
             raise ConfigError(
-                f"[terrain].kind must be one of flat, belly-box, step, step-field; got {kind!r}"
+                "[terrain].kind must be one of flat, belly-box, step, step-field, belly-random; "
+                f"got {kind!r}"
             )
         extra = []
         for i, b in enumerate(table.get("boxes", [])):

@@ -98,3 +98,40 @@ def random_step_field(
                 boxes.append(Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell,
                                  h[i, j] * step, f"p{i}_{j}"))  # fmt: skip
     return Terrain(tuple(boxes), f"step-field-{seed}")
+
+
+def random_belly_obstacles(
+    seed: int,
+    link_length: float = 0.0905,
+    first_joint: int = 5,
+    last_joint: int = 13,
+    two_probability: float = 0.35,
+    min_height: float = 0.045,
+    max_height: float = 0.08,
+    min_length: float = 0.05,
+    max_length: float = 0.07,
+    width: float = 0.30,
+) -> Terrain:
+    """Exp. 4.1 at random: one or two boxes under the belly of a straight robot.
+
+    The robot's head starts at x = 0 facing +x, so joint k lies at x = -k l. Each
+    box is centred under a joint drawn from ``first_joint..last_joint`` (two boxes at
+    least 4 joints apart, with probability ``two_probability``), with a random
+    height and length (shorter than ~70 mm so neighbouring wheels cannot reach the
+    corner: a genuine stuck state, SIMULATION.md). Deterministic per ``seed``.
+    """
+    require_positive("link_length", link_length)
+    if not 1 <= first_joint <= last_joint:
+        raise SnakeshapeError(f"need 1 ≤ first_joint ≤ last_joint, got {first_joint}, {last_joint}")
+    rng = np.random.default_rng(seed)
+    joints = [int(rng.integers(first_joint, last_joint + 1))]
+    if rng.random() < two_probability:
+        far = [j for j in range(first_joint, last_joint + 1) if abs(j - joints[0]) >= 4]
+        if far:
+            joints.append(int(rng.choice(far)))
+    boxes = []
+    for i, j in enumerate(sorted(joints)):
+        h = float(rng.uniform(min_height, max_height))
+        length = float(rng.uniform(min_length, max_length))
+        boxes.append(Box(-j * link_length, 0.0, length, width, h, f"obstacle{i + 1}"))
+    return Terrain(tuple(boxes), f"belly-random-{seed}")
