@@ -95,3 +95,17 @@ def test_run_step_field_cli(tmp_path, capsys):
     assert main(["run", "flat", "--seed", "1", "--out", str(tmp_path / "x")]) == 2
     assert "field scenarios" in capsys.readouterr().err
     np.testing.assert_equal(m["goal_x_m"] > 1.0, True)
+
+
+def test_belly_random_starts_on_its_boxes_and_recovers():
+    """Seed 4: one 79 mm box under joint 11; shape shift alone stays stuck until the
+    time limit; both recovery methods lift wheels 4-8 and move on."""
+    sc = field_scenario(load_scenario("belly-random"), 4)
+    top = max(b.height for b in sc.terrain.boxes)
+    assert sc.head_position[2] == pytest.approx(top + 0.035 + 0.002)
+    alone = run_field(sc, autonomy_from_table(sc.autonomy, "shape-shift")).metrics
+    assert not alone["crossed"] and alone["failure_cause"] == "stuck at the time limit"
+    assert alone["episodes"][0]["points"][0] == [5, 6]
+    for method in ("paper", "auto"):
+        m = run_field(sc, autonomy_from_table(sc.autonomy, method)).metrics
+        assert m["crossed"] and m["recoveries"] == 1, method

@@ -35,3 +35,24 @@ def test_bad_boxes():
         Box(0, 0, 0.1, 0.1, -0.1)
     with pytest.raises(SnakeshapeError):
         random_step_field(0, rows=0)
+
+
+def test_belly_obstacles_are_seeded_and_under_joints():
+    from snakeshape.sim.terrain import random_belly_obstacles
+
+    a = random_belly_obstacles(5)
+    assert a == random_belly_obstacles(5) and a != random_belly_obstacles(6)
+    seen_two = False
+    for seed in range(30):
+        t = random_belly_obstacles(seed)
+        assert 1 <= len(t.boxes) <= 2
+        for b in t.boxes:
+            j = -b.x / 0.0905
+            assert abs(j - round(j)) < 1e-9 and 5 <= round(j) <= 13
+            assert 0.045 <= b.height <= 0.08 and 0.05 <= b.length <= 0.07
+        if len(t.boxes) == 2:
+            seen_two = True
+            assert abs(t.boxes[0].x - t.boxes[1].x) >= 4 * 0.0905 - 1e-9
+    assert seen_two
+    with pytest.raises(SnakeshapeError):
+        random_belly_obstacles(0, first_joint=9, last_joint=5)
