@@ -97,8 +97,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for name, path in sorted(builtin_scenarios().items()):
             from .robot import load_toml_file
 
-            desc = str(load_toml_file(path).get("description", "")).split("\n")[0]
-            print(f"{name:<16s} {desc}")
+            desc = " ".join(str(load_toml_file(path).get("description", "")).split())
+            print(f"{name:<16s} {desc if len(desc) <= 100 else desc[:97] + '...'}")
         return 0
     if args.scenario is None or args.out is None:
         raise SnakeshapeError("run needs SCENARIO and --out DIR (or --list)")
