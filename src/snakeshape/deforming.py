@@ -207,8 +207,3 @@ def jacobian_derivative(state: PartState) -> np.ndarray:
     dv = np.where(upper[:, :, None], c_v, c_t)
     dw = np.where(upper[:, :, None], c_w, 0.0)
     return np.concatenate([dv, dw], axis=2).transpose(0, 2, 1)
-
-
-def base_frame_in_world(link_rotation: np.ndarray) -> np.ndarray:
-    """World rotation of Σ_base from the world rotation of link 2a: ``R_{2a} F``."""
-    return link_rotation @ _F

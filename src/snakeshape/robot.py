@@ -98,16 +98,6 @@ class RobotParams:
         """Largest constant κ_p whose Eq. 3 angle stays in the limit: ``pitch_limit / 2l``."""
         return self.pitch_limit / (2.0 * self.link_length)
 
-    def is_yaw(self, joint: int) -> bool:
-        """True for odd (1-based) joint numbers."""
-        return joint % 2 == 1
-
-    def wheel_joint(self, wheel: int) -> int:
-        """1-based joint index of wheel ``wheel``'s axle (the tail wheel gives ``2n``)."""
-        if not 1 <= wheel <= self.n_wheels:
-            raise SnakeshapeError(f"wheel must be in [1, {self.n_wheels}], got {wheel}")
-        return 2 * wheel
-
     # ------------------------------------------------------------------ TOML
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -14,7 +14,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 from .curve import CurvatureSource
 from .errors import SnakeshapeError, require_finite, require_positive
@@ -223,21 +222,3 @@ class ShapeShift:
         cmd = self.current(v_c)
         self.saturation_count += int(cmd.saturated.sum())
         return cmd
-
-
-def limit_curvature_report(robot: RobotParams) -> dict[str, float]:
-    """Largest constant curvatures the joint limits allow (ψ_lim / 2l)."""
-    return {
-        "max_kappa_y_per_m": robot.max_yaw_curvature,
-        "max_kappa_p_per_m": robot.max_pitch_curvature,
-    }
-
-
-def check_command(robot: RobotParams, joint_targets: ArrayLike) -> np.ndarray:
-    """Refuse a joint command with NaN/inf or past the limits (a last safety net)."""
-    q = np.asarray(joint_targets, dtype=float)
-    if q.shape != (robot.n_joints,) or not np.all(np.isfinite(q)):
-        raise SnakeshapeError(f"joint command must be {robot.n_joints} finite angles")
-    if np.any(np.abs(q) > robot.joint_limits + 1e-12):
-        raise SnakeshapeError("joint command exceeds the joint limits")
-    return q

@@ -21,21 +21,6 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., _I1] * b[..., _I2] - a[..., _I2] * b[..., _I1]
 
 
-def rot_x(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rodrigues' formula ``exp([phi]x)``."""
     th = math.sqrt(float(phi @ phi))

@@ -6,6 +6,7 @@ TOML file with the same schema (README) works too.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
@@ -96,7 +97,10 @@ class Scenario:
 
 
 INT_KEYS = ("seed", "rows", "cols", "max_level", "first_joint", "last_joint")
-GENERATORS = {"step-field": random_step_field, "belly-random": random_belly_obstacles}
+GENERATORS: dict[str, Callable[..., Terrain]] = {
+    "step-field": random_step_field,
+    "belly-random": random_belly_obstacles,
+}
 
 
 def _terrain_params(table: Any) -> dict[str, Any]:
