@@ -5,7 +5,9 @@
 conventions: chain kinematics in Σ_base, geometric J, SO(3) error, damped J†, V1/V2/V3
 and their analytic gradients, Eq. 7-9, speed limit) in one compiled function; the
 tests check that both agree to round-off. Without numba, ``AVAILABLE`` is False and
-the numpy path is used.
+the numpy path is used. The small SO(3) helpers are repeated here on purpose:
+numba compiles them with the kernel (``so3.py``'s versions use numpy's BLAS-backed
+products, which numba could only compile with SciPy installed).
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ from .errors import SnakeshapeError
 from .robot import RobotParams
 from .so3 import cross_rows
 
-_F = np.diag([-1.0, -1.0, 1.0])
+F_BASE = np.diag([-1.0, -1.0, 1.0])
+"""Σ_base = R_{2a} F_BASE in the world (x toward the tail, y right, z up); METHOD §4."""
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .deforming import DeformingPart
+from .deforming import F_BASE, DeformingPart
 from .errors import SnakeshapeError, require_positive
 from .local_control import LocalSettings
 from .preview import preview
@@ -200,7 +200,7 @@ def _directions(
     The lift is the world's up made orthogonal to the chord (Σ_base z when level).
     """
     pose = forward_kinematics(robot, psi)  # head frame
-    Rb = pose.link_rotations[part.first_joint - 1] @ np.diag([-1.0, -1.0, 1.0])
+    Rb = pose.link_rotations[part.first_joint - 1] @ F_BASE
     chord = Rb.T @ (pose.points[part.last_joint] - pose.points[part.first_joint])
     fwd = chord / max(float(np.linalg.norm(chord)), 1e-9)
     u = Rb.T @ (np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=float))
