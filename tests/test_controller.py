@@ -95,3 +95,22 @@ def test_bad_measurement(robot):
     ctl = SnakeController(robot)
     with pytest.raises(SnakeshapeError, match="measured_psi"):
         ctl.step(np.full(17, np.nan))
+
+
+def test_joint_commands_respect_the_servo_speed_limit(robot):
+    """Whatever the operator asks, no joint command moves faster than the servo limit."""
+    ctl = SnakeController(robot, dt=0.05)
+    prev = ctl.psi_cmd.copy()
+    step_max = robot.joint_speed_limit * 0.05
+    for k in range(200):  # a head curvature flipping sign at the limit every period
+        ky = (-1) ** k * robot.max_yaw_curvature
+        cmd = ctl.step(ctl.psi_cmd, 0.5, ky, 0.0)
+        assert np.max(np.abs(cmd.joint_targets - prev)) <= step_max + 1e-12
+        prev = cmd.joint_targets
+    assert ctl.rate_limited_count > 0
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=None))
+    jumpy = ctl.psi_cmd + 0.3  # a measurement far from the command pulls the band
+    for _ in range(20):
+        cmd = ctl.step(np.clip(jumpy, -robot.joint_limits, robot.joint_limits))
+        assert np.max(np.abs(cmd.joint_targets - prev)) <= step_max + 1e-12
+        prev = cmd.joint_targets

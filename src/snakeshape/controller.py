@@ -10,7 +10,8 @@ integrates ``ψ_cmd += Δt·u(ψ_measured)`` (integral action against sag) insid
 safety band around the measurement; the trailing part follows the stored curve
 shifted by ``σ_t = l·min(2t/T, 2)``; wheels follow the general wheel rule.
 Switching back rebuilds the curve from the commanded shape by Eq. 17, so neither
-switch makes the joint targets jump.
+switch makes the joint targets jump. In every mode the joint commands move by at
+most ``joint_speed_limit · dt`` per period (counted in ``rate_limited_count``).
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ class SnakeController:
         self.local: LocalController | None = None
         self.t_local = 0.0
         self._frozen_track: CurvatureTrack | None = None
+        self.rate_limited_count = 0  # periods in which a joint command was rate limited
         self._s_frozen = 0.0
 
     @classmethod
@@ -149,7 +151,7 @@ class SnakeController:
                 self.resume_shape_shift()
         if self.mode == Mode.SHAPE_SHIFT:
             out = self.shape_shift.step(v_c, kappa_y, kappa_p, roll)
-            self.psi_cmd = out.joint_targets.copy()
+            self.psi_cmd = self._limit_rate(out.joint_targets)
             return Command(self.psi_cmd.copy(), out.wheel_speeds, Mode.SHAPE_SHIFT, None, 0.0)
         return self._local_step(meas)
 
@@ -175,7 +177,7 @@ class SnakeController:
         iy, ip = self._frozen_track.window_integrals(s_tr - l, s_tr + l)
         idx = np.arange(tr.start, tr.stop)
         new[tr] = np.where(idx % 2 == 0, -iy, -ip)  # 0-based even index = odd joint = yaw
-        new = np.clip(new, -lim, lim)
+        new = np.clip(self._limit_rate(new), -lim, lim)
         psi_dot = (new - self.psi_cmd) / dt
         wheels = local_wheel_speeds(part, new, psi_dot)
         self.psi_cmd = new
@@ -183,6 +185,15 @@ class SnakeController:
         if not np.all(np.isfinite(new)) or not np.all(np.isfinite(wheels)):
             raise SnakeshapeError("controller produced a non-finite command")
         return Command(new.copy(), wheels, Mode.LOCAL, info, t1)
+
+    def _limit_rate(self, target: np.ndarray) -> np.ndarray:
+        """Move from the last command toward ``target`` no faster than the servo limit."""
+        r = self.robot.joint_speed_limit * self.dt
+        step = target - self.psi_cmd
+        if np.any(np.abs(step) > r):
+            self.rate_limited_count += 1
+            return self.psi_cmd + np.clip(step, -r, r)
+        return np.array(target, dtype=float)
 
     def joint_margin(self) -> float:
         """Smallest distance of the commanded angles to their limits [rad]."""
