@@ -191,7 +191,7 @@ def run_field(
             prev = episodes[-1] if episodes else None
             plan = None
             if settings.method != "shape-shift":
-                if len(episodes) >= settings.max_recoveries:
+                if sum(e.plan is not None for e in episodes) >= settings.max_recoveries:
                     outcome, cause = "failed", _cause(rep, prev, "recoveries exhausted")
                     episodes.append(_Episode(rep, None, t))
                     break
