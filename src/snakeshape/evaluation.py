@@ -10,6 +10,7 @@ analytic (METHOD §5) and tested against finite differences.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -121,12 +122,29 @@ def evaluate(
     target_point: ArrayLike,
     weights: EvaluationWeights,
     damping: float = 0.0,
+    extra_targets: Sequence[tuple[int, np.ndarray]] = (),
+    pinv: tuple[np.ndarray, float, float] | None = None,
 ) -> Evaluation:
-    """V (Eq. 18) and η = ∇V (Eq. 10) at one configuration."""
+    """V (Eq. 18) and η = ∇V (Eq. 10) at one configuration.
+
+    Args:
+        extra_targets: further (part joint index, point) pairs added to V3.
+        pinv: ``(G, V2, V2_damped)`` when the caller has already decomposed J J^T
+            (G = (J J^T + λ²I)^{-1} J, as the control law does); then ∇V2 reuses it
+            and is only formed when ``a2 ≠ 0``.
+    """
     target = np.asarray(target_point, dtype=float)
     V1, g1 = v1_and_grad(psi_c, weights.psi_th)
-    V2, g2 = v2_and_grad(state, damping)
+    if pinv is None:
+        V2, g2 = v2_and_grad(state, damping)
+    else:
+        G, V2, V2d = pinv
+        g2 = -2.0 * V2d * _trace_terms(state, G) if weights.a2 != 0.0 else np.zeros(psi_c.size)
     V3, d_c, g3 = v3_and_grad(state, middle_index, target)
+    for k, point in extra_targets:
+        v, _, g = v3_and_grad(state, k, point)
+        V3 += v
+        g3 = g3 + g
     w1, w2, w3 = weights.a1, weights.a2, weights.a3
     grad = w1 * g1 + w3 * g3
     if w2 != 0.0:

@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from . import _kernels
 from .deforming import DeformingPart, PartState, part_state
 from .errors import SnakeshapeError, require_finite, require_positive
-from .evaluation import EvaluationWeights, _trace_terms, v1_and_grad, v3_and_grad
+from .evaluation import EvaluationWeights, evaluate
 from .so3 import log_so3
 from .trajectory import TargetTrajectory
 
@@ -221,20 +221,10 @@ class LocalController:
         G = A_inv @ J  # (6, n_c); J† = G^T
         det = float(np.prod(w))
         V2 = 1.0 / det if det > 1e-300 else math.inf
-
-        wts = s.weights
-        V1, g1 = v1_and_grad(psi_c, wts.psi_th)
-        V3, d_c, g3 = v3_and_grad(st, self.part.middle_index, self._target)
-        for k, point in self._extras:
-            v, _, g = v3_and_grad(st, k, point)
-            V3 += v
-            g3 = g3 + g
-        eta = wts.a1 * g1 + wts.a3 * g3
-        V = wts.a1 * V1 + wts.a3 * V3
-        if wts.a2 != 0.0:
-            V2d = 1.0 / float(np.prod(wd))
-            eta = eta - 2.0 * wts.a2 * V2d * _trace_terms(st, G)
-            V += wts.a2 * V2
+        pinv = (G, V2, 1.0 / float(np.prod(wd)))
+        ev = evaluate(st, psi_c, self.part.middle_index, self._target, s.weights,
+                      extra_targets=self._extras, pinv=pinv)  # fmt: skip
+        eta = ev.grad
 
         u_ctrl = G.T @ nu
         u_evl = s.k_v * (eta - G.T @ (J @ eta))
@@ -247,5 +237,5 @@ class LocalController:
             scale = self._speed_limit / peak
             u = u * scale
         return LocalStep(
-            u, e, st, V, V1, V2, V3, d_c, sig_min, math.sqrt(lam2), scale, u_ctrl, u_evl
+            u, e, st, ev.V, ev.V1, V2, ev.V3, ev.d_c, sig_min, math.sqrt(lam2), scale, u_ctrl, u_evl
         )
