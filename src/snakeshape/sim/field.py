@@ -41,7 +41,7 @@ from ..io import write_json
 from ..planner import PlannerSettings, RecoveryPlan, paper_plan, plan_recovery
 from ..stuck import StuckDetector, StuckReport, StuckRule
 from .operator import OperatorSettings, TerrainOperator
-from .runner import RunResult, _record, finish_video, start_run
+from .runner import Progress, RunResult, _record, finish_video, start_run
 from .scenario import GENERATORS, Scenario
 
 METHODS = ("shape-shift", "paper", "auto")
@@ -136,7 +136,6 @@ def run_field(
         from tqdm import tqdm
 
         bar = tqdm(total=steps, desc=f"{sc.name} [{settings.method}]", unit="step", leave=False)
-    commanded = 0.0
     mode_start, mode_name = 0.0, ("drive", "shape_shift")
     blank_until = 0.0
     outcome: str = "time limit"
@@ -145,8 +144,8 @@ def run_field(
     local_end = 0.0
     try:
         twin.settle(sc.settle)
-        twin.com_start = twin.com()
-        twin.head_start = twin.joint_points()[0]
+        travel = Progress(twin)
+        head = travel.head
         reading = twin.read()
         mode_start = twin.data.time
         for _ in range(steps):
@@ -157,18 +156,16 @@ def run_field(
                 blank_until = t + settings.blank_after_resume
                 spans.append((mode_name[0], mode_name[1], mode_start, t))
                 mode_start, mode_name = t, ("drive", "shape_shift")
+            v = 0.0
             if ctl.mode == Mode.SHAPE_SHIFT:
-                R = twin.data.xmat[twin.link_body_ids[0]].reshape(3, 3)
-                v, ky, kp = op.command(twin.joint_points()[0], R)
+                v, ky, kp = op.command(head, twin.head_rotation())
                 cmd = ctl.step(reading.joint_angles, v, ky, kp)
-                commanded += v * sc.period
             else:
                 cmd = ctl.step(reading.joint_angles)
             twin.send(cmd.joint_targets, cmd.wheel_speeds)
             twin.advance()
             reading = twin.read()
-            _record(log, csvlog, twin, reading, cmd, len(episodes))
-            log.add(commanded=commanded)
+            head = _record(log, csvlog, twin, reading, cmd, len(episodes), travel, v)[0]
             if recorder is not None:
                 recorder.capture(twin.data, twin.com())
             if bar is not None:
@@ -179,7 +176,7 @@ def run_field(
                 break
             if ctl.mode != Mode.SHAPE_SHIFT or t < blank_until:
                 continue
-            rep = det.update(commanded, log.rows["distance"][-1], reading)
+            rep = det.update(travel.commanded_m, travel.head_m, reading)
             if rep is None:
                 continue
             if rep.tipped_over:
@@ -197,8 +194,7 @@ def run_field(
                     break
                 if prev is not None and prev.plan is not None and settings.method == "auto":
                     tried.add(prev.plan.key)  # it did not free the robot here
-                R_head = twin.data.xmat[twin.link_body_ids[0]].reshape(3, 3)
-                up = R_head.T @ np.array([0.0, 0.0, 1.0])  # what the head IMU gives
+                up = twin.head_rotation()[2]  # world up in the head frame: the head IMU
                 plan = _choose(settings.method, sc, ctl.psi_cmd, rep, settings, tried, up)
                 if plan is None:  # nothing passes: keep driving and look again later
                     events.append((t, "no feasible plan"))

@@ -25,19 +25,11 @@ def write_report(result: RunResult, scenario: Scenario, out: Path) -> list[Path]
         return []
     t = log["t"]
     files: list[Path] = []
-    period = scenario.period
-    if "commanded" in log:  # field runs log the operator's commanded travel
-        commanded = log["commanded"]
-    else:
-        cmd_speed = np.zeros_like(t)
-        for i, ph in enumerate(scenario.phases):
-            if ph.mode == "shape_shift":
-                cmd_speed[log["phase"] == i] = ph.v_c
-        commanded = np.cumsum(cmd_speed) * period
     p = out / "progress.png"
-    events = [(float(te), lab) for te, lab in result.events] if hasattr(result, "events") else []
-    progress_figure(p, t, log["distance"], commanded, result.phase_spans, log["com_distance"],
-                    force=log["belly_force"], events=events)  # fmt: skip
+    progress_figure(
+        p, t, log["distance"], log["commanded"], result.phase_spans, log["com_distance"],
+        force=log["belly_force"], events=result.events,
+    )  # fmt: skip
     files.append(p)
     local = np.flatnonzero(log["mode"] == Mode.LOCAL.value)
     if local.size:
@@ -59,7 +51,7 @@ def write_report(result: RunResult, scenario: Scenario, out: Path) -> list[Path]
         p = out / "joint_angles.png"
         joint_limits_figure(p, scenario.robot, t, log["psi"], range(2, scenario.robot.n_joints, 2))
         files.append(p)
-    if "points" in log and len(log["points"]):
+    if len(log["points"]):
         p = out / "body_3d.png"
         body_before_after_figure(p, log["points"][0], log["points"][-1])
         files.append(p)

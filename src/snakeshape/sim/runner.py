@@ -45,7 +45,7 @@ class _CsvLog:
         nj, n = robot.n_joints, robot.n_wheels
         self.cols = (
             ["t", "phase", "mode", "com_x", "com_y", "com_z", "head_distance_m",
-             "com_distance_m", "tail_x",
+             "com_distance_m", "commanded_m", "tail_x",
              "obstacle_force_N", "belly_force_N", "d_c_m", "V2"]
             + [f"e{i}" for i in range(1, 7)]
             + [f"psi{j}" for j in range(1, nj + 1)]
@@ -135,8 +135,7 @@ def run_scenario(
     ctl = SnakeController.from_joint_angles(robot, sc.initial_joint_angles, sc.period)
     try:
         twin.settle(sc.settle)
-        twin.com_start = twin.com()
-        twin.head_start = twin.joint_points()[0]
+        travel = Progress(twin)
         reading = twin.read()
         for pi, ph in enumerate(sc.phases):
             t_start = twin.data.time
@@ -148,7 +147,7 @@ def run_scenario(
                 twin.send(cmd.joint_targets, cmd.wheel_speeds)
                 twin.advance()
                 reading = twin.read()
-                _record(log, csvlog, twin, reading, cmd, pi)
+                _record(log, csvlog, twin, reading, cmd, pi, travel, ph.v_c)
                 if recorder is not None:
                     recorder.capture(twin.data, twin.com())
                 if bar is not None:
@@ -182,12 +181,35 @@ def run_scenario(
     return RunResult(metrics, arrays, spans, video_path)
 
 
-def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd, phase: int):
+class Progress:
+    """Travel along the body heading (head and centre of mass) and commanded travel.
+
+    Started after settling; :meth:`update` once per period with the new pose.
+    """
+
+    def __init__(self, twin: MujocoRobot):
+        self.head = twin.joint_points()[0]
+        self.com = twin.com()
+        self.head_m = 0.0
+        self.com_m = 0.0
+        self.commanded_m = 0.0
+
+    def update(self, points: np.ndarray, com: np.ndarray, v_c: float, period: float) -> None:
+        heading = points[0, :2] - points[-1, :2]
+        heading = heading / max(float(np.linalg.norm(heading)), 1e-9)
+        self.head_m += float((points[0, :2] - self.head[:2]) @ heading)
+        self.com_m += float((com[:2] - self.com[:2]) @ heading)
+        self.head, self.com = points[0], com
+        self.commanded_m += v_c * period
+
+
+def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd, phase: int,
+            travel: Progress, v_c: float) -> np.ndarray:  # fmt: skip
+    """Log one period (after the physics step); returns the body points."""
     com = twin.com()
     pts = twin.joint_points()
+    travel.update(pts, com, v_c if cmd.mode == Mode.SHAPE_SHIFT else 0.0, twin.period)
     tail_x = float(pts[-1, 0])
-    heading = pts[0, :2] - pts[-1, :2]
-    heading = heading / max(float(np.linalg.norm(heading)), 1e-9)
     obstacle = twin.obstacle_force()
     belly = float(np.sum(reading.belly_forces))  # measured after the period
     info = cmd.local
@@ -195,29 +217,21 @@ def _record(log: RunLog, csvlog: _CsvLog | None, twin: MujocoRobot, reading, cmd
     d_c = info.d_c if info is not None else math.nan
     V2 = info.V2 if info is not None else math.nan
     t = float(twin.data.time)
-    after = reading
-    # progress: the head's and the centre of mass's travel along the body heading
-    rows = log.rows
-    prev_com = rows["com"][-1] if rows.get("com") else twin.com_start
-    prev_head = rows["points"][-1][0] if rows.get("points") else twin.head_start
-    dist = (rows["distance"][-1] if rows.get("distance") else 0.0) + float(
-        (pts[0, :2] - prev_head[:2]) @ heading
-    )
-    com_dist = (rows["com_distance"][-1] if rows.get("com_distance") else 0.0) + float(
-        (com[:2] - prev_com[:2]) @ heading
-    )
+    dist, com_dist, commanded = travel.head_m, travel.com_m, travel.commanded_m
     log.add(t=t, phase=phase, mode=cmd.mode.value, com=com, tail_x=tail_x, distance=dist,
-            com_distance=com_dist,
+            com_distance=com_dist, commanded=commanded,
             obstacle_force=obstacle, belly_force=belly, error=e, d_c=d_c, V2=V2,
-            psi=after.joint_angles, points=pts, psi_cmd=cmd.joint_targets,
-            wheel_cmd=cmd.wheel_speeds.ravel(), belly_forces=after.belly_forces)  # fmt: skip
+            psi=reading.joint_angles, points=pts, psi_cmd=cmd.joint_targets,
+            wheel_cmd=cmd.wheel_speeds.ravel(), belly_forces=reading.belly_forces)  # fmt: skip
     if csvlog is not None:
         csvlog.write(
-            [t, phase, cmd.mode.value, *com.tolist(), dist, com_dist, tail_x, obstacle, belly,
-             d_c, V2, *e.tolist(), *after.joint_angles.tolist(), *cmd.joint_targets.tolist(),
-             *cmd.wheel_speeds.ravel().tolist(), *after.wheel_speeds.ravel().tolist(),
-             *after.wheel_torques.ravel().tolist(), *after.belly_forces.tolist()]
+            [t, phase, cmd.mode.value, *com.tolist(), dist, com_dist, commanded, tail_x,
+             obstacle, belly, d_c, V2, *e.tolist(), *reading.joint_angles.tolist(),
+             *cmd.joint_targets.tolist(), *cmd.wheel_speeds.ravel().tolist(),
+             *reading.wheel_speeds.ravel().tolist(), *reading.wheel_torques.ravel().tolist(),
+             *reading.belly_forces.tolist()]
         )  # fmt: skip
+    return pts
 
 
 def compute_metrics(

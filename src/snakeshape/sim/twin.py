@@ -93,8 +93,6 @@ class MujocoRobot:
         self.data.ctrl[: self._nj] = q0
         mj.mj_forward(self.model, self.data)
         self._total_mass = float(np.sum(m.body_mass))
-        self.com_start = self.com()
-        self.head_start = self.joint_points()[0]
 
     # ------------------------------------------------------------ interface
     def read(self) -> Reading:
@@ -131,6 +129,10 @@ class MujocoRobot:
     def com(self) -> np.ndarray:
         """Whole-robot centre of mass (world) — for metrics only."""
         return np.array(self.data.subtree_com[self.link_body_ids[0]])
+
+    def head_rotation(self) -> np.ndarray:
+        """World rotation of the head link (what the head IMU's orientation gives)."""
+        return self.data.xmat[self.link_body_ids[0]].reshape(3, 3).copy()
 
     def joint_points(self) -> np.ndarray:
         """World positions of the head point, joints and tail point, (2n+1, 3)."""
