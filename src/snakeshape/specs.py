@@ -7,8 +7,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .curve import Constant, Curve, Helix, Piece, roll_curvature
+from .deforming import DeformingPart
 from .errors import ConfigError, SnakeshapeError
+from .evaluation import EvaluationWeights
+from .local_control import LocalSettings
 from .robot import RobotParams, load_toml_file, robot_from_spec
 
 _SEGMENT_KEYS = {
@@ -107,17 +112,15 @@ class PreviewSpec:
     """Everything ``snakeshape preview`` needs (schema in the README)."""
 
     robot: RobotParams
-    initial_joint_angles: Any  # np.ndarray (2n-1,)
-    part: Any  # DeformingPart
-    settings: Any  # LocalSettings
+    initial_joint_angles: np.ndarray  # (2n-1,)
+    part: DeformingPart
+    settings: LocalSettings
     duration: float
     period: float
 
 
-def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> Any:
+def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> np.ndarray:
     """A full list of 2n-1 angles, or a table ``{joint number = angle}`` (others 0)."""
-    import numpy as np
-
     if isinstance(value, list):
         if len(value) != robot.n_joints:
             raise ConfigError(f"{where} must list {robot.n_joints} angles, got {len(value)}")
@@ -142,10 +145,8 @@ def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> Any:
     return arr
 
 
-def local_settings_from_table(table: Any, where: str = "local") -> Any:
-    from .evaluation import EvaluationWeights
-    from .local_control import LocalSettings
-
+def local_settings_from_table(table: Any, where: str = "local") -> LocalSettings:
+    """A `[local]` table (preview spec, scenario phase, planner base) as settings."""
     if not isinstance(table, dict):
         raise ConfigError(f"[{where}] must be a table")
     allowed = {"target_point", "gain", "k_v", "weights", "psi_th", "T", "sigma_eps",
@@ -176,9 +177,8 @@ def local_settings_from_table(table: Any, where: str = "local") -> Any:
         raise ConfigError(f"[{where}]: {exc}") from None
 
 
-def part_from_table(table: Any, robot: RobotParams, where: str = "deforming") -> Any:
-    from .deforming import DeformingPart
-
+def part_from_table(table: Any, robot: RobotParams, where: str = "deforming") -> DeformingPart:
+    """A table with front_wheel and rear_wheel as a deforming part."""
     if not isinstance(table, dict):
         raise ConfigError(f"[{where}] must be a table with front_wheel and rear_wheel")
     check_keys(table, {"front_wheel", "rear_wheel"}, f"[{where}]")

@@ -107,3 +107,17 @@ def test_single_step_is_climbed():
     assert r.metrics["crossed"]
     tail = r.log["points"][-1][-1]
     assert tail[0] > 0.3 and tail[2] > 0.09  # the tail wheel's axle is on the top
+
+
+def test_shipped_variant_scenarios_load():
+    from pathlib import Path
+
+    from snakeshape.sim.field import autonomy_from_table
+
+    root = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
+    files = sorted(root.glob("*.toml"))
+    assert files
+    for f in files:
+        sc = load_scenario(str(f))
+        assert sc.autonomy is not None
+        autonomy_from_table(sc.autonomy)

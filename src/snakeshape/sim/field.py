@@ -39,6 +39,7 @@ from ..controller import Mode, SnakeController
 from ..errors import SimulationError, SnakeshapeError, require_positive
 from ..io import write_json
 from ..planner import PlannerSettings, RecoveryPlan, paper_plan, plan_recovery
+from ..specs import check_keys, local_settings_from_table
 from ..stuck import StuckDetector, StuckReport, StuckRule
 from .operator import OperatorSettings, TerrainOperator
 from .runner import Progress, RunResult, _record, finish_video, start_run
@@ -289,8 +290,6 @@ def autonomy_from_table(
     table: dict[str, Any] | None, method: str | None = None
 ) -> AutonomySettings:
     """Parse ``[autonomy]`` (with optional ``[autonomy.rule]``, ``.planner``, ``.operator``)."""
-    from ..specs import check_keys, local_settings_from_table
-
     t = dict(table or {})
     check_keys(t, {"method", "time_limit", "max_recoveries", "local_duration",
                    "blank_after_resume", "clear_margin", "rule", "planner", "operator"},

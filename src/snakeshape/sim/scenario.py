@@ -15,7 +15,13 @@ from typing import Any
 from ..errors import ConfigError, SnakeshapeError
 from ..local_control import LocalSettings
 from ..robot import RobotParams, load_toml_file, robot_from_spec
-from ..specs import _number, check_keys, joint_vector_from_spec, local_settings_from_table
+from ..specs import (
+    _number,
+    check_keys,
+    joint_vector_from_spec,
+    local_settings_from_table,
+    part_from_table,
+)
 from .model import SimParams
 from .terrain import (
     Box,
@@ -181,8 +187,6 @@ def _phase(t: Any, i: int, robot: RobotParams) -> Phase:
         _number(t, "kappa_p", where, 0.0),
     )  # fmt: skip
     if mode == "local":
-        from ..specs import part_from_table
-
         part = part_from_table(
             {"front_wheel": t.get("front_wheel"), "rear_wheel": t.get("rear_wheel")}, robot, where
         )
