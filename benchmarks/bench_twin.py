@@ -13,7 +13,6 @@ import time
 import mujoco
 import numpy as np
 
-from snakeshape.robot import preset_robot
 from snakeshape.sim.runner import run_scenario
 from snakeshape.sim.scenario import load_scenario
 from snakeshape.sim.twin import MujocoRobot
@@ -50,4 +49,3 @@ if __name__ == "__main__":
         b, c = np.median(rates["bare"]), np.median(rates["loop"])
         print(f"{name:<14s} bare MuJoCo {b:6.1f}x real time   closed loop {c:6.1f}x   "
               f"loop/bare {c / b:5.2f}")  # fmt: skip
-    _ = preset_robot

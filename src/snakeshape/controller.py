@@ -194,7 +194,3 @@ class SnakeController:
             self.rate_limited_count += 1
             return self.psi_cmd + np.clip(step, -r, r)
         return np.array(target, dtype=float)
-
-    def joint_margin(self) -> float:
-        """Smallest distance of the commanded angles to their limits [rad]."""
-        return float(np.min(self.robot.joint_limits - np.abs(self.psi_cmd)))

@@ -66,15 +66,12 @@ def curve_figure(
     plt.close(fig)
 
 
-def body_before_after_figure(
-    path: Path, before: np.ndarray, after: np.ndarray, marks: Sequence[np.ndarray] = ()
-) -> None:
+def body_before_after_figure(path: Path, before: np.ndarray, after: np.ndarray) -> None:
+    """The body's points before and after, in 3-D."""
     fig = plt.figure(figsize=(6, 4.5))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*before.T, "o-", color="0.6", ms=3, label="before")
     ax.plot(*after.T, "o-", color="tab:red", ms=3, label="after")
-    for m in marks:
-        ax.plot(*np.atleast_2d(m).T, "k*", ms=9)
     _equal_3d(ax, np.vstack([before, after]))
     ax.legend()
     fig.tight_layout()
