@@ -18,11 +18,11 @@ from __future__ import annotations
 import numpy as np
 from _timing import per_call_us, report
 
-from snakeshape.deforming import DeformingPart
-from snakeshape.evaluation import EvaluationWeights
-from snakeshape.local_control import LocalController, LocalSettings
-from snakeshape.robot import preset_robot
-from snakeshape.so3 import log_so3
+from snakeshape.control.evaluation import EvaluationWeights
+from snakeshape.control.local_control import LocalController, LocalSettings
+from snakeshape.kinematics.deforming import DeformingPart
+from snakeshape.kinematics.robot import preset_robot
+from snakeshape.kinematics.so3 import log_so3
 
 robot = preset_robot("t2-snake-3.1")
 part = DeformingPart(robot, 3, 7)

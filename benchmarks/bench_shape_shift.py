@@ -12,8 +12,8 @@ import math
 import numpy as np
 from _timing import per_call_us, report
 
-from snakeshape.robot import preset_robot
-from snakeshape.shape_shift import ShapeShift
+from snakeshape.control.shape_shift import ShapeShift
+from snakeshape.kinematics.robot import preset_robot
 
 robot = preset_robot("t2-snake-3.1")
 dt, v = 0.05, 0.05

@@ -13,8 +13,8 @@ import time
 import mujoco
 import numpy as np
 
+from snakeshape.experiments.scenario import load_scenario
 from snakeshape.sim.runner import run_scenario
-from snakeshape.sim.scenario import load_scenario
 from snakeshape.sim.twin import MujocoRobot
 
 SIM_SECONDS = 10.0

@@ -1,6 +1,6 @@
 import pytest
 
-from snakeshape.robot import preset_robot
+from snakeshape.kinematics.robot import preset_robot
 
 
 @pytest.fixture

@@ -5,18 +5,18 @@ with a null-space evaluation function (Eq. 6-23), curve reconstruction (Eq. 17),
 kinematic preview, and (in :mod:`snakeshape.sim`) a MuJoCo digital twin.
 """
 
-from .controller import Command, Mode, SnakeController
-from .curve import Constant, Curve, FunctionPiece, Helix, arc, straight
-from .deforming import DeformingPart, part_state
-from .errors import ConfigError, SimulationError, SnakeshapeError
-from .evaluation import EvaluationWeights, evaluate
-from .fit import fit_error
-from .local_control import LocalController, LocalSettings
-from .preview import preview
-from .reconstruct import reconstruct_track
-from .robot import RobotParams, forward_kinematics, preset_robot
-from .shape_shift import ShapeShift, joint_angles, wheel_speed_factors
-from .track import CurvatureTrack
+from snakeshape.autonomy.preview import preview
+from snakeshape.control.controller import Command, Mode, SnakeController
+from snakeshape.control.evaluation import EvaluationWeights, evaluate
+from snakeshape.control.local_control import LocalController, LocalSettings
+from snakeshape.control.shape_shift import ShapeShift, joint_angles, wheel_speed_factors
+from snakeshape.errors import ConfigError, SimulationError, SnakeshapeError
+from snakeshape.kinematics.curve import Constant, Curve, FunctionPiece, Helix, arc, straight
+from snakeshape.kinematics.deforming import DeformingPart, part_state
+from snakeshape.kinematics.fit import fit_error
+from snakeshape.kinematics.reconstruct import reconstruct_track
+from snakeshape.kinematics.robot import RobotParams, forward_kinematics, preset_robot
+from snakeshape.kinematics.track import CurvatureTrack
 
 __version__ = "0.1.0"
 

@@ -10,15 +10,15 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SimulationError, SnakeshapeError
+from snakeshape.errors import SimulationError, SnakeshapeError
 
 
 def _cmd_curve(args: argparse.Namespace) -> int:
-    from .fit import fit_error
-    from .io import prepare_out, write_json
-    from .plots import curve_figure
-    from .shape_shift import joint_angles, saturate, wheel_speed_factors
-    from .specs import load_curve_spec
+    from snakeshape.config.specs import load_curve_spec
+    from snakeshape.control.shape_shift import joint_angles, saturate, wheel_speed_factors
+    from snakeshape.io import prepare_out, write_json
+    from snakeshape.kinematics.fit import fit_error
+    from snakeshape.report.figures import curve_figure
 
     spec = load_curve_spec(args.spec)
     out = prepare_out(args.out)
@@ -54,11 +54,16 @@ def _cmd_curve(args: argparse.Namespace) -> int:
 
 
 def _cmd_preview(args: argparse.Namespace) -> int:
-    from .io import prepare_out, write_json
-    from .plots import body_before_after_figure, error_figure, joint_limits_figure, v2_dc_figure
-    from .preview import preview
-    from .robot import forward_kinematics
-    from .specs import load_preview_spec
+    from snakeshape.autonomy.preview import preview
+    from snakeshape.config.specs import load_preview_spec
+    from snakeshape.io import prepare_out, write_json
+    from snakeshape.kinematics.robot import forward_kinematics
+    from snakeshape.report.figures import (
+        body_before_after_figure,
+        error_figure,
+        joint_limits_figure,
+        v2_dc_figure,
+    )
 
     spec = load_preview_spec(args.spec)
     out = prepare_out(args.out)
@@ -91,20 +96,20 @@ def _cmd_preview(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .sim.scenario import builtin_scenarios, load_scenario
+    from snakeshape.experiments.scenario import builtin_scenarios, load_scenario
 
     if args.list:
         for name, path in sorted(builtin_scenarios().items()):
-            from .robot import load_toml_file
+            from snakeshape.kinematics.robot import load_toml_file
 
             desc = " ".join(str(load_toml_file(path).get("description", "")).split())
             print(f"{name:<16s} {desc if len(desc) <= 100 else desc[:97] + '...'}")
         return 0
     if args.scenario is None or args.out is None:
         raise SnakeshapeError("run needs SCENARIO and --out DIR (or --list)")
-    from .io import prepare_out
-    from .sim.report import write_report
-    from .sim.runner import run_scenario
+    from snakeshape.io import prepare_out
+    from snakeshape.report.run_report import write_report
+    from snakeshape.sim.runner import run_scenario
 
     scenario = load_scenario(args.scenario)
     out = prepare_out(args.out)
@@ -112,7 +117,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise SnakeshapeError(f"--seed and --method apply to field scenarios, not {scenario.name}")
     try:
         if scenario.autonomy is not None:
-            from .sim.field import autonomy_from_table, field_scenario, run_field
+            from snakeshape.drivers.field import autonomy_from_table, field_scenario, run_field
 
             if args.seed is not None:
                 scenario = field_scenario(scenario, args.seed)
@@ -153,8 +158,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from .io import prepare_out
-    from .sim.study import run_study, summary_table
+    from snakeshape.experiments.study import run_study, summary_table
+    from snakeshape.io import prepare_out
 
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     if args.trials <= 0:
@@ -175,16 +180,16 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_model(args: argparse.Namespace) -> int:
-    from .robot import robot_from_spec
-    from .sim.model import build_mjcf
+    from snakeshape.kinematics.robot import robot_from_spec
+    from snakeshape.sim.model import build_mjcf
 
     if args.scenario:
-        from .sim.scenario import load_scenario
+        from snakeshape.experiments.scenario import load_scenario
 
         sc = load_scenario(args.scenario)
         xml = build_mjcf(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw)
     else:
-        from .robot import RobotParams
+        from snakeshape.kinematics.robot import RobotParams
 
         robot = RobotParams.load_toml(args.robot) if args.robot else robot_from_spec(None)
         xml = build_mjcf(robot)

@@ -11,7 +11,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from .robot import RobotParams
+from snakeshape.kinematics.robot import RobotParams
 
 
 class Reading(NamedTuple):
@@ -63,7 +63,7 @@ class RobotInterface(Protocol):
 
 def validate_command(robot: RobotParams, joint_targets: np.ndarray, wheel_speeds: np.ndarray):
     """Refuse NaN/inf and joint targets past the limits before they reach actuators."""
-    from .errors import SnakeshapeError
+    from snakeshape.errors import SnakeshapeError
 
     q = np.asarray(joint_targets, dtype=float)
     w = np.asarray(wheel_speeds, dtype=float)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import SnakeshapeError
+from snakeshape.errors import SnakeshapeError
 
 
 def _plain(x: Any) -> Any:

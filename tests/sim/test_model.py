@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from snakeshape.errors import ConfigError
-from snakeshape.robot import RobotParams
+from snakeshape.kinematics.robot import RobotParams
 from snakeshape.sim.model import SimParams, build_mjcf
 from snakeshape.sim.terrain import belly_box, random_step_field
 

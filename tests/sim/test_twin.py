@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from snakeshape.controller import SnakeController
+from snakeshape.control.controller import SnakeController
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import RobotInterface
-from snakeshape.robot import preset_robot
+from snakeshape.kinematics.robot import preset_robot
 from snakeshape.sim.terrain import flat
 from snakeshape.sim.twin import MujocoRobot
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from snakeshape.errors import SimulationError
-from snakeshape.robot import preset_robot
+from snakeshape.kinematics.robot import preset_robot
 from snakeshape.sim.twin import MujocoRobot
 
 

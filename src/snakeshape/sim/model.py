@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from ..errors import ConfigError, SnakeshapeError, require_positive
-from ..robot import RobotParams
-from .terrain import Terrain
+from snakeshape.errors import ConfigError, SnakeshapeError, require_positive
+from snakeshape.kinematics.robot import RobotParams
+from snakeshape.sim.terrain import Terrain
 
 
 @dataclass(frozen=True)

@@ -18,12 +18,12 @@ from typing import Any
 
 import numpy as np
 
-from ..controller import Mode, SnakeController
-from ..deforming import DeformingPart
-from ..errors import SimulationError
-from ..io import write_json
-from .scenario import Scenario
-from .twin import MujocoRobot
+from snakeshape.control.controller import Mode, SnakeController
+from snakeshape.errors import SimulationError
+from snakeshape.experiments.scenario import Scenario
+from snakeshape.io import write_json
+from snakeshape.kinematics.deforming import DeformingPart
+from snakeshape.sim.twin import MujocoRobot
 
 
 @dataclass
@@ -78,7 +78,7 @@ def start_run(sc: Scenario, out: Path | None, video: bool):
     recorder = None
     video_error = None
     if video and out is not None:
-        from .video import VideoRecorder
+        from snakeshape.sim.video import VideoRecorder
 
         try:
             recorder = VideoRecorder(twin.model)

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import SnakeshapeError, require_positive
+from snakeshape.errors import SnakeshapeError, require_positive
 
 
 @dataclass(frozen=True)

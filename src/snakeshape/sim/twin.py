@@ -7,11 +7,11 @@ import re
 
 import numpy as np
 
-from ..errors import SimulationError
-from ..interface import Reading, validate_command
-from ..robot import RobotParams
-from .model import SimParams, build_mjcf
-from .terrain import Terrain
+from snakeshape.errors import SimulationError
+from snakeshape.interface import Reading, validate_command
+from snakeshape.kinematics.robot import RobotParams
+from snakeshape.sim.model import SimParams, build_mjcf
+from snakeshape.sim.terrain import Terrain
 
 
 def _mujoco():

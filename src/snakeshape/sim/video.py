@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SimulationError
+from snakeshape.errors import SimulationError
 
 
 class VideoRecorder:

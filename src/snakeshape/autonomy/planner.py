@@ -1,0 +1,228 @@
+"""Recovery planning: from stuck points to a deforming part and shape target point.
+
+The paper's operator chose the deforming part and p_st by trial and error and
+checked them with a kinematic preview (Sect. 4.2). :func:`plan_recovery` does the
+same automatically:
+
+1. **Candidates.** Every deforming part of ``spans`` wheel intervals whose range
+   covers the stuck interval(s), with the middle joint's target point above the
+   chord of the part at each height in ``heights`` (Σ_base: x half the shortened
+   chord, as the paper's (0.25, 0, 0.25) for wheels 3-7). Two stuck points inside
+   one part get one arch over both: an extra target point above each (V3 summed
+   over target points). Options: ``extra_single`` puts an extra target over a
+   single stuck point too; ``world_up`` lifts along the world's up (from the head
+   IMU) instead of Σ_base z. Both crossed fewer fields in the step-field study.
+2. **Preview.** Each candidate runs the kinematic preview from the commanded shape.
+3. **Choice.** A candidate passes with no flag (joint limit, excessive input,
+   singularity, target below base) and a lift of at least ``min_clearance`` at
+   every stuck point; the first passing candidate in candidate order wins: the
+   span of Exp. 4.1 first, the stuck point centred in the part.
+
+:func:`paper_plan` is the paper's fixed setting for comparison: the span of
+Exp. 4.1 (four wheel intervals, the stuck interval second) and p_st = (0.25, 0, 0.25).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, replace
+from typing import NamedTuple
+
+import numpy as np
+
+from snakeshape.autonomy.preview import preview
+from snakeshape.autonomy.stuck import StuckPoint
+from snakeshape.control.local_control import LocalSettings
+from snakeshape.errors import SnakeshapeError, require_positive
+from snakeshape.kinematics.deforming import F_BASE, DeformingPart
+from snakeshape.kinematics.robot import RobotParams, forward_kinematics
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Candidate grid and acceptance thresholds of :func:`plan_recovery`."""
+
+    spans: tuple[int, ...] = (4, 3, 5)
+    heights: tuple[float, ...] = (0.25, 0.15)
+    min_clearance: float = 0.06
+    max_candidates: int = 16
+    extra_single: bool = False  # an extra target point over a single stuck point too
+    world_up: bool = False  # lift along the world's up (head IMU) instead of Σ_base z
+    base: LocalSettings = field(default_factory=LocalSettings)
+
+    def __post_init__(self) -> None:
+        if not self.spans or any(s < 3 for s in self.spans):
+            raise SnakeshapeError(
+                f"spans must be ≥ 3 wheel intervals (≥ 7 joints), got {self.spans}"
+            )
+        if not self.heights or any(h <= 0 for h in self.heights):
+            raise SnakeshapeError(f"heights must be > 0, got {self.heights}")
+        require_positive("min_clearance", self.min_clearance)
+        if self.max_candidates < 1:
+            raise SnakeshapeError(f"max_candidates must be ≥ 1, got {self.max_candidates}")
+
+
+class RecoveryPlan(NamedTuple):
+    """A deforming part and settings, with what the preview said of them."""
+
+    part: DeformingPart
+    settings: LocalSettings
+    passed: bool
+    clearance: float  # smallest lift of a stuck point in the preview [m]
+    joint_ratio: float
+    reason: str
+    key: tuple[int, int, float]
+
+    def describe(self) -> str:
+        tp = self.settings.target_point
+        return (
+            f"wheels {self.part.front_wheel}-{self.part.rear_wheel}, p_st = "
+            f"({tp[0]:.2f}, {tp[1]:.2f}, {tp[2]:.2f}), lift {self.clearance:.3f} m"
+        )
+
+
+def stuck_joint(point: StuckPoint) -> int:
+    """The yaw joint in the middle of the stuck interval (joint 2f+1)."""
+    return 2 * point.front_wheel + 1
+
+
+def _covering_parts(
+    robot: RobotParams, points: Sequence[StuckPoint], span: int
+) -> list[DeformingPart]:
+    n = robot.n_wheels
+    lo = min(p.front_wheel for p in points)
+    hi = max(p.rear_wheel for p in points)
+    parts = []
+    for a in range(max(1, hi - span), min(lo, n - 1 - span) + 1):
+        b = a + span
+        if a <= lo and hi <= b and b <= n - 1:
+            parts.append(DeformingPart(robot, a, b))
+    # the stuck interval as close to the middle as possible first; on a tie, the part
+    # reaching further back (as the paper's wheels 3-7 for a stuck point at 4-5)
+    mid = 0.5 * (lo + hi)
+    return sorted(parts, key=lambda p: (abs(0.5 * (p.front_wheel + p.rear_wheel) - mid),
+                                        -p.rear_wheel))  # fmt: skip
+
+
+def _lift(robot: RobotParams, part: DeformingPart, psi0: np.ndarray, psi1: np.ndarray,
+          joints: Iterable[int]) -> float:  # fmt: skip
+    """Smallest rise (Σ_base z) of ``joints`` between two shapes."""
+    rises = []
+    for q in (psi0, psi1):
+        pose = forward_kinematics(robot, q)
+        z = pose.link_rotations[part.first_joint - 1][:, 2]
+        o = pose.points[part.first_joint]
+        rises.append([float((pose.points[j] - o) @ z) for j in joints])
+    return float(np.min(np.array(rises[1]) - np.array(rises[0])))
+
+
+def evaluate_plan(
+    robot: RobotParams,
+    psi: np.ndarray,
+    part: DeformingPart,
+    settings: LocalSettings,
+    points: Sequence[StuckPoint],
+    min_clearance: float,
+) -> RecoveryPlan:
+    """Preview one candidate and judge it."""
+    res = preview(robot, psi, part, settings, duration=settings.T, dt=0.05)
+    m = res.metrics()
+    flags = [k for k, v in m["flags"].items() if v]
+    joints = [stuck_joint(p) for p in points if part.first_joint < stuck_joint(p) < part.last_joint]
+    lift = _lift(robot, part, res.psi[0], res.psi[-1], joints) if joints else 0.0
+    reason = "ok"
+    if flags:
+        reason = "preview flags: " + ", ".join(flags)
+    elif lift < min_clearance:
+        reason = f"lift {lift:.3f} m < {min_clearance} m at the stuck point"
+    key = (part.front_wheel, part.rear_wheel, round(settings.target_point[2], 3))
+    return RecoveryPlan(part, settings, reason == "ok", lift, m["max_joint_ratio"], reason, key)
+
+
+def plan_recovery(
+    robot: RobotParams,
+    psi: np.ndarray,
+    points: Sequence[StuckPoint],
+    settings: PlannerSettings | None = None,
+    exclude: Iterable[tuple[int, int, float]] = (),
+    up: np.ndarray | None = None,
+) -> list[RecoveryPlan]:
+    """Ranked recovery plans for ``points`` (passing plans first, best first).
+
+    Args:
+        up: the world's up direction in the head link's frame (from the head IMU:
+            ``R_head^T e_z``). Target points are then placed above the part in the
+            world's sense, not along a tilted Σ_base z; None assumes the head level.
+    """
+    s = settings or PlannerSettings()
+    if not points:
+        raise SnakeshapeError("plan_recovery needs at least one stuck point")
+    l = robot.link_length
+    banned = set(exclude)
+    plans: list[RecoveryPlan] = []
+    tried = 0
+    for span in s.spans:
+        for part in _covering_parts(robot, points, span):
+            for h in s.heights:
+                key = (part.front_wheel, part.rear_wheel, round(h, 3))
+                if key in banned or tried >= s.max_candidates:
+                    continue
+                tried += 1
+                fwd, lift = _directions(robot, part, psi, up if s.world_up else None)
+                chord = (part.n_c - 3) * l  # the part after the pull shortens it by 2l
+
+                def at(frac: float, fwd=fwd, lift=lift, chord=chord, h=h) -> tuple:
+                    return tuple(float(c) for c in fwd * (frac * chord) + lift * h)
+
+                extras = (
+                    tuple(
+                        (j, at((j - part.first_joint) / (part.n_c - 1)))
+                        for j in (stuck_joint(p) for p in points)
+                        if part.first_joint < j < part.last_joint and j != part.middle_joint
+                    )
+                    if (len(points) > 1 or s.extra_single)
+                    else ()
+                )
+                ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
+                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance))
+    # passing plans first, in candidate order: the paper's span first, the stuck point
+    # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
+    # fields in the step-field study: other spans tipped the robot over.)
+    plans.sort(key=lambda p: not p.passed)
+    return plans
+
+
+def _directions(
+    robot: RobotParams, part: DeformingPart, psi: np.ndarray, up: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """In Σ_base: the unit chord toward the rear-end wheel, and the lift direction.
+
+    The lift is the world's up made orthogonal to the chord (Σ_base z when level).
+    """
+    pose = forward_kinematics(robot, psi)  # head frame
+    Rb = pose.link_rotations[part.first_joint - 1] @ F_BASE
+    chord = Rb.T @ (pose.points[part.last_joint] - pose.points[part.first_joint])
+    fwd = chord / max(float(np.linalg.norm(chord)), 1e-9)
+    u = Rb.T @ (np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=float))
+    u = u - (u @ fwd) * fwd
+    nu = float(np.linalg.norm(u))
+    lift = u / nu if nu > 1e-6 else np.array([0.0, 0.0, 1.0])
+    return fwd, lift
+
+
+def paper_plan(
+    robot: RobotParams, point: StuckPoint, base: LocalSettings | None = None
+) -> RecoveryPlan | None:
+    """The paper's fixed setting placed at ``point`` (span 4, stuck interval second).
+
+    Returns None where no such part fits (stuck at the head or at the tail link).
+    """
+    n = robot.n_wheels
+    a = min(max(1, point.front_wheel - 1), n - 5)
+    b = a + 4
+    if a < 1 or b > n - 1 or not (a <= point.front_wheel and point.rear_wheel <= b):
+        return None
+    ls = replace(base or LocalSettings(), target_point=(0.25, 0.0, 0.25), extra_targets=())
+    part = DeformingPart(robot, a, b)
+    return RecoveryPlan(part, ls, True, float("nan"), float("nan"), "paper setting",
+                        (a, b, 0.25))  # fmt: skip

@@ -1,0 +1,61 @@
+"""Target trajectory of the control point (paper Eq. 12-16, METHOD §4).
+
+At t = 0, in Σ_base: ``p0`` = rear-end joint 2b, ``p_mid`` = joint 2b-1,
+``p_end`` = joint 2b-2; ``R0`` = Σ_end, ``R_end`` = the frame at joint 2b-2 built
+like Σ_end. With τ = 2t/T (Eq. 15) the position is piecewise linear
+p0 → p_mid → p_end (Eq. 13); the orientation moves along the geodesic
+``R_d = R0 exp(σ[φ]x)``, φ = log(R0^T R_end)^∨, σ = min(t/T, 1): the SO(3) form of
+Eq. 14's linear interpolation. The rear end slides forward along the original body
+by one wheel pitch (2l) in T.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from snakeshape.errors import require_positive
+from snakeshape.kinematics.deforming import PartState
+from snakeshape.kinematics.so3 import exp_so3, log_so3
+
+
+class TargetPoint(NamedTuple):
+    """Desired pose and twist of the control point at one time (Σ_base)."""
+
+    p: np.ndarray
+    R: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+
+
+class TargetTrajectory:
+    """Eq. 12-16 recorded from the part's configuration at the switch."""
+
+    def __init__(self, state: PartState, T: float):
+        self.T = require_positive("T", T)
+        r = state.r
+        self.p0 = r[-1].copy()
+        self.p_mid = r[-2].copy()
+        self.p_end = r[-3].copy()
+        self.R0 = state.frames[-1].copy()
+        self.R_end = state.frames[-3].copy()
+        self.phi = log_so3(self.R0.T @ self.R_end)
+        self._omega = self.R0 @ self.phi / self.T
+
+    def at(self, t: float) -> TargetPoint:
+        T = self.T
+        tau = 2.0 * t / T
+        if tau < 1.0:
+            p = self.p0 + (self.p_mid - self.p0) * tau
+            v = 2.0 * (self.p_mid - self.p0) / T
+        elif tau < 2.0:
+            p = self.p_mid + (self.p_end - self.p_mid) * (tau - 1.0)
+            v = 2.0 * (self.p_end - self.p_mid) / T
+        else:
+            p = self.p_end
+            v = np.zeros(3)
+        sigma = min(t / T, 1.0)
+        R = self.R0 @ exp_so3(sigma * self.phi)
+        omega = self._omega if t < T else np.zeros(3)
+        return TargetPoint(p, R, v, omega)

@@ -1,0 +1,236 @@
+"""Robot parameters and whole-body forward kinematics (paper Sect. 2, Fig. 1).
+
+The robot has ``2n`` links of length ``l`` and ``2n-1`` joints; counted from the
+head, odd joints are yaw and even joints pitch. Active wheel pair ``j`` (j = 1..n-1)
+is coaxial with pitch joint ``2j``; wheel pair ``n`` sits at the tail; a passive,
+low-friction dummy pair sits at the head.
+
+Frames (METHOD §1): link ``k`` runs from joint ``k-1`` to joint ``k`` (joint 0 is
+the head point); its frame has x toward the head, y left, z up when the body lies
+straight. ``R_{k+1} = R_k Rz(ψ_k)`` (odd k) or ``R_k Ry(ψ_k)`` (even k), and
+``P_k = P_{k-1} - l R_k e_x``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import tomli_w
+from numpy.typing import ArrayLike
+
+from snakeshape.errors import ConfigError, SnakeshapeError, require_positive
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    """Structural parameters of an articulated wheeled snake robot.
+
+    Attributes:
+        n_wheels: number of active wheel axles ``n`` (≥ 2); the robot has
+            ``2n`` links and ``2n-1`` joints.
+        link_length: link length ``l`` [m].
+        yaw_limit: yaw joint limit [rad], symmetric (|ψ_odd| ≤ yaw_limit).
+        pitch_limit: pitch joint limit [rad], symmetric.
+        wheel_radius: wheel radius ``r_w`` [m].
+        wheel_offset: lateral distance ``l_w`` of each wheel from the centre line [m].
+        joint_speed_limit: servo speed limit [rad/s] applied to joint commands.
+        name: a label for reports.
+    """
+
+    n_wheels: int = 9
+    link_length: float = 0.0905
+    yaw_limit: float = 13.0 * math.pi / 36.0
+    pitch_limit: float = 11.0 * math.pi / 18.0
+    wheel_radius: float = 0.050
+    wheel_offset: float = 0.054
+    joint_speed_limit: float = 4.0
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_wheels, bool) or not isinstance(self.n_wheels, int | np.integer):
+            raise SnakeshapeError(f"n_wheels must be an integer ≥ 2, got {self.n_wheels!r}")
+        if self.n_wheels < 2:
+            raise SnakeshapeError(f"n_wheels must be ≥ 2, got {self.n_wheels}")
+        for f in ("link_length", "wheel_radius", "wheel_offset", "joint_speed_limit"):
+            object.__setattr__(self, f, require_positive(f, getattr(self, f)))
+        for f in ("yaw_limit", "pitch_limit"):
+            v = require_positive(f, getattr(self, f))
+            if v > math.pi:
+                raise SnakeshapeError(f"{f} must be in (0, π], got {v}")
+            object.__setattr__(self, f, v)
+
+    # ----------------------------------------------------------------- sizes
+    @property
+    def n_joints(self) -> int:
+        """``2n - 1``."""
+        return 2 * self.n_wheels - 1
+
+    @property
+    def n_links(self) -> int:
+        """``2n``."""
+        return 2 * self.n_wheels
+
+    @property
+    def body_length(self) -> float:
+        """``2 n l`` [m], head point to tail point when straight."""
+        return self.n_links * self.link_length
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """Per-joint limit, head to tail (index 0 is joint 1, a yaw joint)."""
+        lim = np.full(self.n_joints, self.pitch_limit)
+        lim[0::2] = self.yaw_limit
+        return lim
+
+    @property
+    def max_yaw_curvature(self) -> float:
+        """Largest constant κ_y whose Eq. 3 angle stays in the limit: ``yaw_limit / 2l``."""
+        return self.yaw_limit / (2.0 * self.link_length)
+
+    @property
+    def max_pitch_curvature(self) -> float:
+        """Largest constant κ_p whose Eq. 3 angle stays in the limit: ``pitch_limit / 2l``."""
+        return self.pitch_limit / (2.0 * self.link_length)
+
+    # ------------------------------------------------------------------ TOML
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RobotParams:
+        """Build from a mapping; unknown keys are refused by name."""
+        if not isinstance(data, dict):
+            raise ConfigError(f"robot must be a table or a preset name, got {data!r}")
+        data = dict(data)
+        preset = data.pop("preset", None)
+        base = preset_robot(preset).to_dict() if preset is not None else {}
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown robot key(s) {unknown}; allowed: {sorted(known)}")
+        base.update(data)
+        return cls(**base)
+
+    def save_toml(self, path: str | Path) -> None:
+        Path(path).write_text(tomli_w.dumps(self.to_dict()))
+
+    @classmethod
+    def load_toml(cls, path: str | Path) -> RobotParams:
+        return cls.from_dict(load_toml_file(path))
+
+
+def load_toml_file(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file, turning I/O and syntax errors into :class:`ConfigError`."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {p}: {exc.strerror or exc}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p} is not valid TOML: {exc}") from None
+
+
+PRESETS: dict[str, RobotParams] = {
+    # Paper Sect. 4: T² Snake-3.1, all wheels active.
+    "t2-snake-3.1": RobotParams(name="t2-snake-3.1"),
+}
+
+
+def preset_robot(name: str) -> RobotParams:
+    """A named robot preset (``t2-snake-3.1``)."""
+    try:
+        return PRESETS[name]
+    except (KeyError, TypeError):
+        raise SnakeshapeError(
+            f"unknown robot preset {name!r}; known presets: {sorted(PRESETS)}"
+        ) from None
+
+
+def robot_from_spec(value: Any) -> RobotParams:
+    """A spec's ``robot`` entry: a preset name or a table (optionally with ``preset``)."""
+    if value is None:
+        return preset_robot("t2-snake-3.1")
+    if isinstance(value, str):
+        return preset_robot(value)
+    return RobotParams.from_dict(value)
+
+
+class BodyPose(NamedTuple):
+    """Whole-body pose from :func:`forward_kinematics` (world frame).
+
+    Attributes:
+        points: ``(2n+1, 3)``: head point, joints 1..2n-1, tail point.
+        link_rotations: ``(2n, 3, 3)``: rotation of links 1..2n.
+        wheel_centres: ``(n, 3)``: axle centres of active wheels 1..n.
+        wheel_axles: ``(n, 3)``: unit axle direction (link y, pointing left).
+    """
+
+    points: np.ndarray
+    link_rotations: np.ndarray
+    wheel_centres: np.ndarray
+    wheel_axles: np.ndarray
+
+
+def check_joint_vector(robot: RobotParams, psi: ArrayLike, name: str = "psi") -> np.ndarray:
+    """Return ``psi`` as a float array of length ``2n-1`` or raise."""
+    arr = np.asarray(psi, dtype=float)
+    if arr.shape != (robot.n_joints,):
+        raise SnakeshapeError(
+            f"{name} must have shape ({robot.n_joints},) for n_wheels={robot.n_wheels}, "
+            f"got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise SnakeshapeError(f"{name} must be finite, got {arr}")
+    return arr
+
+
+def forward_kinematics(
+    robot: RobotParams,
+    psi: ArrayLike,
+    head_position: ArrayLike = (0.0, 0.0, 0.0),
+    head_rotation: ArrayLike | None = None,
+) -> BodyPose:
+    """Pose of every link, joint and wheel axle (METHOD §1 frames).
+
+    Args:
+        robot: robot parameters.
+        psi: joint angles, head to tail, shape ``(2n-1,)``.
+        head_position: world position of the head point (joint 0).
+        head_rotation: world rotation of link 1 (identity: x forward, z up).
+    """
+    q = check_joint_vector(robot, psi)
+    l = robot.link_length
+    R = np.eye(3) if head_rotation is None else np.array(head_rotation, dtype=float)
+    P = np.array(head_position, dtype=float)
+    n_l = robot.n_links
+    points = np.empty((n_l + 1, 3))
+    rots = np.empty((n_l, 3, 3))
+    points[0] = P
+    for k in range(1, n_l + 1):
+        rots[k - 1] = R
+        P = P - l * R[:, 0]
+        points[k] = P
+        if k < n_l:
+            c, s = math.cos(q[k - 1]), math.sin(q[k - 1])
+            if k % 2 == 1:  # yaw: R Rz(ψ)
+                x, y = R[:, 0].copy(), R[:, 1].copy()
+                R = R.copy()
+                R[:, 0] = c * x + s * y
+                R[:, 1] = -s * x + c * y
+            else:  # pitch: R Ry(ψ)
+                x, z = R[:, 0].copy(), R[:, 2].copy()
+                R = R.copy()
+                R[:, 0] = c * x - s * z
+                R[:, 2] = s * x + c * z
+    wheel_idx = 2 * np.arange(1, robot.n_wheels + 1)
+    centres = points[wheel_idx]
+    axles = rots[wheel_idx - 1][:, :, 1]
+    return BodyPose(points, rots, centres, axles)

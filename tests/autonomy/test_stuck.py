@@ -1,0 +1,91 @@
+import math
+
+import numpy as np
+import pytest
+
+from snakeshape.autonomy.stuck import StuckDetector, StuckRule, head_roll, locate_stuck_points
+from snakeshape.errors import SnakeshapeError
+from snakeshape.interface import Reading
+
+
+def _reading(belly=None, torques=0.0, quat=(1.0, 0, 0, 0), t=0.0):
+    return Reading(t, np.zeros(17), np.zeros(17), np.zeros((9, 2)),
+                   np.full((9, 2), torques), 1.0,
+                   np.zeros(18) if belly is None else np.asarray(belly, float),
+                   np.zeros(3), np.zeros(3), np.asarray(quat, float))  # fmt: skip
+
+
+def test_exp41_load_is_between_wheels_4_and_5():
+    f = np.zeros(18)
+    f[8], f[9] = 22.6, 21.9  # links 9 and 10 (the twin's reading of Exp. 4.1)
+    (p,) = locate_stuck_points(f, 4.0)
+    assert (p.front_wheel, p.rear_wheel, p.links) == (4, 5, (9, 10))
+    assert p.force == pytest.approx(44.5)
+
+
+def test_two_points_and_ordering():
+    f = np.zeros(18)
+    f[[4, 5]] = [10.0, 3.0]  # links 5-6 (link 6 below threshold)
+    f[[13, 14]] = [8.0, 20.0]  # links 14-15
+    pts = locate_stuck_points(f, 4.0)
+    assert len(pts) == 2
+    assert (pts[0].front_wheel, pts[0].rear_wheel) == (7, 8)  # link 15, strongest first
+    assert (pts[1].front_wheel, pts[1].rear_wheel) == (2, 3)  # link 5
+
+
+def test_detector_needs_no_progress_and_a_cause():
+    det = StuckDetector(StuckRule(window=1.0), period=0.05)
+    loaded = np.zeros(18)
+    loaded[9] = 30.0
+    out = None
+    for k in range(25):  # commanded 0.05 m/s, the robot does not move, belly loaded
+        out = det.update(0.0025 * k, 0.0, _reading(loaded, t=0.05 * k))
+    assert out is not None and out.points[0].front_wheel == 4 and out.progress_ratio == 0.0
+    det.reset()
+    for k in range(25):  # moving at the commanded speed: not stuck, whatever the load
+        out = det.update(0.0025 * k, 0.0025 * k, _reading(loaded))
+    assert out is None
+    det.reset()
+    for k in range(25):  # not moving but nothing under the belly and no saturation
+        out = det.update(0.0025 * k, 0.0, _reading())
+    assert out is None
+    det.reset()
+    for k in range(25):  # not moving, wheels saturated: stuck with no located point
+        out = det.update(0.0025 * k, 0.0, _reading(torques=1.0))
+    assert out is not None and out.points == () and out.saturation_fraction == 1.0
+
+
+def test_tipped_over():
+    q = (math.cos(0.6), math.sin(0.6), 0, 0)  # rolled by 1.2 rad
+    assert head_roll(np.array(q)) == pytest.approx(1.2)
+    out = StuckDetector().update(0.0, 0.0, _reading(quat=q))
+    assert out is not None and out.tipped_over
+
+
+def test_bad_rule():
+    with pytest.raises(SnakeshapeError):
+        StuckRule(window=0.0)
+    with pytest.raises(SnakeshapeError):
+        StuckRule(progress_ratio=1.5)
+
+
+def test_detects_stuck_initial_in_the_twin():
+    """Recorded signals: the twin's Exp. 4.1 start triggers the rule at the right place."""
+    from snakeshape.control.controller import SnakeController
+    from snakeshape.experiments.scenario import load_scenario
+    from snakeshape.sim.twin import MujocoRobot
+
+    sc = load_scenario("stuck-initial")
+    tw = MujocoRobot(sc.robot, sc.sim, sc.terrain, sc.head_position)
+    tw.settle(1.0)
+    ctl = SnakeController(sc.robot)
+    det = StuckDetector()
+    x0 = tw.joint_points()[0, 0]
+    report = None
+    for k in range(1, 61):
+        cmd = ctl.step(tw.read().joint_angles, 0.05)
+        tw.send(cmd.joint_targets, cmd.wheel_speeds)
+        tw.advance()
+        report = det.update(0.0025 * k, tw.joint_points()[0, 0] - x0, tw.read()) or report
+    assert report is not None and len(report.points) == 1
+    assert (report.points[0].front_wheel, report.points[0].rear_wheel) == (4, 5)

@@ -1,0 +1,116 @@
+import numpy as np
+import pytest
+
+from snakeshape.control.controller import Mode, SnakeController
+from snakeshape.control.local_control import LocalSettings
+from snakeshape.control.shape_shift import joint_angles
+from snakeshape.control.wheels import local_wheel_speeds
+from snakeshape.errors import SnakeshapeError
+from snakeshape.kinematics.deforming import DeformingPart
+
+
+def test_round_trip_has_no_jump(robot):
+    ctl = SnakeController(robot, dt=0.05)
+    targets = []
+    modes = []
+    for k in range(300):  # drive on a gentle S so the body is bent at the switch
+        cmd = ctl.step(ctl.psi_cmd, 0.05, 1.0 * np.sin(0.05 * k), 0.8 * np.cos(0.03 * k))
+        targets.append(cmd.joint_targets)
+        modes.append(cmd.mode)
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=12.0))
+    for _ in range(400):
+        cmd = ctl.step(ctl.psi_cmd, 0.05, 0.0, 0.0)
+        targets.append(cmd.joint_targets)
+        modes.append(cmd.mode)
+        assert np.all(np.abs(cmd.joint_targets) <= robot.joint_limits)
+        assert np.all(np.isfinite(cmd.wheel_speeds))
+    assert Mode.LOCAL in modes and modes[-1] == Mode.SHAPE_SHIFT
+    jumps = np.max(np.abs(np.diff(np.array(targets), axis=0)), axis=1)
+    # each period changes the shape by at most one servo step (4 rad/s · 0.05 s)
+    assert jumps.max() < 0.2
+    # at the switch back: Eq. 17 reproduces the commanded shape
+    k = modes.index(Mode.SHAPE_SHIFT, 301)
+    assert jumps[k - 1] < 0.05
+
+
+def test_reconstructed_curve_matches_command(robot):
+    ctl = SnakeController(robot)
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=None))
+    for _ in range(50):
+        ctl.step(ctl.psi_cmd)
+    held = ctl.psi_cmd.copy()
+    ctl.resume_shape_shift()
+    np.testing.assert_allclose(
+        joint_angles(ctl.shape_shift.track, robot, ctl.s_head), held, atol=1e-12
+    )
+
+
+def test_leading_part_frozen_and_trailing_follows(robot):
+    ctl = SnakeController(robot)
+    for k in range(200):
+        ctl.step(ctl.psi_cmd, 0.05, 2.0 * np.sin(0.1 * k))
+    before = ctl.psi_cmd.copy()
+    part = DeformingPart(robot, 3, 7)
+    ctl.start_local(part, LocalSettings(switch_back_after=None))
+    for _ in range(200):  # T = 10 s
+        cmd = ctl.step(ctl.psi_cmd)
+    np.testing.assert_array_equal(cmd.joint_targets[part.leading_joints()], before[:5])
+    # trailing joints moved two joints forward along the original shape
+    tr = part.trailing_joints()
+    np.testing.assert_allclose(cmd.joint_targets[tr], before[tr.start - 2 : tr.stop - 2], atol=1e-9)
+    assert np.all(cmd.wheel_speeds[:2] == 0.0)
+
+
+def test_refuses_target_below_base(robot):
+    ctl = SnakeController(robot)
+    with pytest.raises(SnakeshapeError, match="target_point z"):
+        ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(target_point=(0.2, 0, -0.1)))
+
+
+def test_safety_band_against_measurement(robot):
+    ctl = SnakeController(robot)
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings())
+    stuck = np.zeros(17)  # the robot does not move at all
+    for _ in range(100):
+        cmd = ctl.step(stuck)
+    assert np.max(np.abs(cmd.joint_targets[5:14] - stuck[5:14])) <= 0.35 + 1e-12
+
+
+def test_wheel_rule_base_fixed(robot):
+    """The front-end wheel's axle does not move: its motor only cancels its link's pitch."""
+    part = DeformingPart(robot, 3, 7)
+    psi = np.zeros(17)
+    dpsi = np.zeros(17)
+    dpsi[5] = 0.2  # joint 6 pitches: link 7 rotates about the left axis
+    sp = local_wheel_speeds(part, psi, dpsi)
+    # Σ_base axis of a pitch joint is -y_base = world left: the link's pitch rate is +0.2
+    np.testing.assert_allclose(sp[2], [-0.2, -0.2])
+    # wheel 4 (two links behind) swings: its axle moves down/up, not along x
+    assert np.allclose(sp[3], -0.2, atol=1e-12)
+    # a pure translation along the body is rolling: check by pulling with yaw-free motion
+    assert np.all(sp[:2] == 0)
+
+
+def test_bad_measurement(robot):
+    ctl = SnakeController(robot)
+    with pytest.raises(SnakeshapeError, match="measured_psi"):
+        ctl.step(np.full(17, np.nan))
+
+
+def test_joint_commands_respect_the_servo_speed_limit(robot):
+    """Whatever the operator asks, no joint command moves faster than the servo limit."""
+    ctl = SnakeController(robot, dt=0.05)
+    prev = ctl.psi_cmd.copy()
+    step_max = robot.joint_speed_limit * 0.05
+    for k in range(200):  # a head curvature flipping sign at the limit every period
+        ky = (-1) ** k * robot.max_yaw_curvature
+        cmd = ctl.step(ctl.psi_cmd, 0.5, ky, 0.0)
+        assert np.max(np.abs(cmd.joint_targets - prev)) <= step_max + 1e-12
+        prev = cmd.joint_targets
+    assert ctl.rate_limited_count > 0
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=None))
+    jumpy = ctl.psi_cmd + 0.3  # a measurement far from the command pulls the band
+    for _ in range(20):
+        cmd = ctl.step(np.clip(jumpy, -robot.joint_limits, robot.joint_limits))
+        assert np.max(np.abs(cmd.joint_targets - prev)) <= step_max + 1e-12
+        prev = cmd.joint_targets
