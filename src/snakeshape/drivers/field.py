@@ -29,7 +29,7 @@ classified by cause (the paper's Fig. 12 cases and the others seen here).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,40 +40,11 @@ from snakeshape.autonomy.stuck import StuckDetector, StuckReport, StuckRule
 from snakeshape.config.specs import check_keys, local_settings_from_table
 from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.drivers.operator import OperatorSettings, TerrainOperator
-from snakeshape.errors import SimulationError, SnakeshapeError, require_positive
+from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method  # noqa: F401
+from snakeshape.errors import SimulationError, SnakeshapeError
 from snakeshape.experiments.scenario import GENERATORS, Scenario
 from snakeshape.io import write_json
 from snakeshape.sim.runner import Progress, RunResult, _record, finish_video, start_run
-
-METHODS = ("shape-shift", "paper", "auto")
-
-
-@dataclass(frozen=True)
-class AutonomySettings:
-    """How the supervisor runs a field (TOML table ``[autonomy]``)."""
-
-    method: str = "auto"
-    time_limit: float = 150.0
-    max_recoveries: int = 4
-    local_duration: float = 15.0
-    blank_after_resume: float = 2.0
-    clear_margin: float = 0.05
-    rule: StuckRule = field(default_factory=StuckRule)
-    planner: PlannerSettings = field(default_factory=PlannerSettings)
-    operator: OperatorSettings = field(default_factory=OperatorSettings)
-
-    def __post_init__(self) -> None:
-        check_method(self.method)
-        require_positive("time_limit", self.time_limit)
-        require_positive("local_duration", self.local_duration)
-        if self.max_recoveries < 0:
-            raise SnakeshapeError(f"max_recoveries must be ≥ 0, got {self.max_recoveries}")
-
-
-def check_method(method: str) -> str:
-    if method not in METHODS:
-        raise SnakeshapeError(f"unknown method {method!r}; known methods: {list(METHODS)}")
-    return method
 
 
 @dataclass
