@@ -77,3 +77,106 @@ def test_bad_preview_specs(tmp_path, capsys, patch, needle):
     assert main(["preview", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert needle in err and len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------- independent Euler reference
+def _hat(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _expm3(w):
+    """Rodrigues' formula."""
+    th = np.linalg.norm(w)
+    if th < 1e-12:
+        return np.eye(3) + _hat(w)
+    K = _hat(w / th)
+    return np.eye(3) + np.sin(th) * K + (1.0 - np.cos(th)) * K @ K
+
+
+def _logm3(R):
+    th = np.arccos(np.clip(0.5 * (np.trace(R) - 1.0), -1.0, 1.0))
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return 0.5 * v if th < 1e-9 else th / (2.0 * np.sin(th)) * v
+
+
+def _joint_rotation(k, a):
+    """Ry(-ψ) on pitch joints (even k, the part starts on one), Rz(ψ) on yaw joints."""
+    c, s = np.cos(a), np.sin(a)
+    M = [[c, 0, -s], [0, 1, 0], [s, 0, c]] if k % 2 == 0 else [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    return np.array(M)
+
+
+def _chain(q, l):
+    """Joint points, axes and frames of the part by 4×4 transforms (Eq. 6), in Σ_base."""
+    H = np.eye(4)
+    L = np.eye(4)
+    L[0, 3] = l
+    pts, axes, frames = [], [], []
+    for k, a in enumerate(q):
+        pts.append(H[:3, 3].copy())
+        axes.append(-H[:3, 1].copy() if k % 2 == 0 else H[:3, 2].copy())
+        M = np.eye(4)
+        M[:3, :3] = _joint_rotation(k, a)
+        H = H @ M
+        frames.append(H[:3, :3].copy())
+        H = H @ L
+    return np.array(pts), np.array(axes), np.array(frames)
+
+
+def _euler_reference(part, settings, q0, steps, dt):
+    """Eq. 7-9 and 12-16 integrated by Euler with t_k = k·dt, ideal servos, no damping."""
+    w, l, n, m = settings.weights, part.robot.link_length, part.n_c, part.middle_index
+    q = np.array(q0, dtype=float)
+    pts, _, frames = _chain(q, l)
+    p0, p_mid, p_end = pts[-1], pts[-2], pts[-3]
+    R0, R_end = frames[-1], frames[-3]  # Σ_end and the frame two joints ahead
+    phi = _logm3(R0.T @ R_end)
+    T, target = settings.T, np.array(settings.target_point)
+    qs, errs = [q.copy()], []
+    for k in range(steps):
+        t = k * dt
+        tau = 2.0 * t / T
+        if tau < 1.0:
+            pd, vd = p0 + (p_mid - p0) * tau, 2.0 * (p_mid - p0) / T
+        elif tau < 2.0:
+            pd, vd = p_mid + (p_end - p_mid) * (tau - 1.0), 2.0 * (p_end - p_mid) / T
+        else:
+            pd, vd = p_end, np.zeros(3)
+        Rd = R0 @ _expm3(min(t / T, 1.0) * phi)
+        wd = R0 @ phi / T if t < T else np.zeros(3)
+        pts, axes, frames = _chain(q, l)
+        p, R = pts[-1], frames[-1]
+        J = np.vstack([np.cross(axes, p - pts).T, axes.T])
+        assert np.linalg.svd(J, compute_uv=False)[-1] > settings.sigma_eps  # undamped J†
+        Re = Rd @ R.T
+        e = np.r_[pd - p, _logm3(Re)]
+        nu = np.r_[vd, Re.T @ wd] + settings.K * e
+        ex = np.maximum(np.abs(q) - w.psi_th, 0.0)
+        Jm = np.cross(axes[:m], pts[m] - pts[:m])  # (m, 3): rows ∂r_m/∂ψ_k
+        eta = w.a1 * 3.0 / n * ex**2 * np.sign(q)
+        eta[:m] += w.a3 * 2.0 * Jm @ (pts[m] - target)
+        Jp = np.linalg.pinv(J)
+        u = Jp @ nu + settings.k_v * (np.eye(n) - Jp @ J) @ eta
+        peak = np.max(np.abs(u))
+        if peak > part.robot.joint_speed_limit:
+            u *= part.robot.joint_speed_limit / peak
+        errs.append(e)
+        q = q + dt * u
+        qs.append(q.copy())
+    return np.array(qs), np.array(errs)
+
+
+@pytest.mark.parametrize("T", [2.5, 5.0, 7.5, 10.0, 15.0])
+def test_preview_matches_independent_euler(T):
+    """The preview is Euler on Eq. 7-9 for any T (breakpoints at T/2 and T hit exactly)."""
+    spec = load_preview_spec(SPEC)
+    assert spec.settings.weights.a2 == 0.0
+    settings = LocalSettings(**{**spec.settings.__dict__, "T": T})
+    dt, steps = spec.period, int(round((T + 2.5) / spec.period))
+    res = preview(spec.robot, spec.initial_joint_angles, spec.part, settings, steps * dt, dt)
+    sl = spec.part.joint_slice
+    qs, errs = _euler_reference(spec.part, settings, spec.initial_joint_angles[sl], steps, dt)
+    np.testing.assert_allclose(res.psi[:, sl], qs, atol=1e-9)
+    np.testing.assert_allclose(res.error, errs, atol=1e-9)
+    ref = np.max(np.linalg.norm(errs[:, :3], axis=1))
+    assert res.metrics()["max_position_error_m"] == pytest.approx(ref, rel=1e-6)

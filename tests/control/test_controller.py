@@ -114,3 +114,17 @@ def test_joint_commands_respect_the_servo_speed_limit(robot):
         cmd = ctl.step(np.clip(jumpy, -robot.joint_limits, robot.joint_limits))
         assert np.max(np.abs(cmd.joint_targets - prev)) <= step_max + 1e-12
         prev = cmd.joint_targets
+
+
+def test_local_time_is_counted_in_periods(robot):
+    """t_local = k·dt from a step count: 100 periods of 0.05 s are exactly 5 s (a running
+    float sum gives 4.99999999999999, short of T/2 = 5 for T = 10)."""
+    ctl = SnakeController(robot, dt=0.05)
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=None))
+    for k in range(1, 101):
+        cmd = ctl.step(ctl.psi_cmd)
+        assert cmd.t_local == k * 0.05 == ctl.t_local
+    assert ctl.t_local == 5.0 and ctl.k_local == 100
+    ctl.resume_shape_shift()
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=None))
+    assert ctl.t_local == 0.0

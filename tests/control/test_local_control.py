@@ -150,3 +150,19 @@ def test_extra_targets_gradient_and_descent(robot):
     np.testing.assert_allclose(step.u_evl, expected, atol=1e-6)
     with pytest.raises(SnakeshapeError, match="extra target joint"):
         LocalController(part, LocalSettings(extra_targets=((2, (0, 0, 0.1)),)), q)
+
+
+def test_trajectory_breakpoints_take_the_next_segment(robot):
+    """A time a round-off short of T/2 or T already feeds the next segment forward."""
+    from snakeshape.kinematics.deforming import part_state
+
+    st = part_state(DeformingPart(robot, 3, 7), _psi_c())
+    tr = TargetTrajectory(st, 10.0)
+    summed = sum([0.05] * 100)  # 4.99999999999999
+    assert summed < 5.0
+    np.testing.assert_array_equal(tr.at(summed).v, tr.at(5.0).v)
+    np.testing.assert_allclose(tr.at(5.0).v, 2.0 * (st.r[-3] - st.r[-2]) / 10.0)
+    end = sum([0.05] * 200) - 2e-14  # just short of T
+    np.testing.assert_array_equal(tr.at(end).v, np.zeros(3))
+    np.testing.assert_array_equal(tr.at(end).omega, np.zeros(3))
+    assert np.any(tr.at(9.999).v != 0.0)  # a real time before T is not snapped

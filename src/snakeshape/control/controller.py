@@ -79,7 +79,7 @@ class SnakeController:
         self.psi_cmd = self.shape_shift.current().joint_targets.copy()
         self.part: DeformingPart | None = None
         self.local: LocalController | None = None
-        self.t_local = 0.0
+        self.k_local = 0  # control periods since the switch to local control
         self._frozen_track: CurvatureTrack | None = None
         self.rate_limited_count = 0  # periods in which a joint command was rate limited
         self._s_frozen = 0.0
@@ -91,6 +91,11 @@ class SnakeController:
         """Start from a measured shape: the curve is rebuilt from it by Eq. 17."""
         q = np.clip(check_joint_vector(robot, psi), -robot.joint_limits, robot.joint_limits)
         return cls(robot, dt, reconstruct_track(robot, q, 0.0), 0.0)
+
+    @property
+    def t_local(self) -> float:
+        """Time since the switch to local control [s], ``k_local · dt`` (never a running sum)."""
+        return self.k_local * self.dt
 
     @property
     def s_head(self) -> float:
@@ -114,7 +119,7 @@ class SnakeController:
             )
         self.part = part
         self.local = LocalController(part, settings, self.psi_cmd[part.joint_slice])
-        self.t_local = 0.0
+        self.k_local = 0
         self._frozen_track = self.shape_shift.track.copy()
         self._s_frozen = self.shape_shift.s_head
         self.mode = Mode.LOCAL
@@ -168,7 +173,7 @@ class SnakeController:
         new[sl] = dc
         # trailing part: the stored curve shifted toward the head by σ_t
         T = self.local.settings.T
-        t1 = self.t_local + dt
+        t1 = (self.k_local + 1) * dt
         l = robot.link_length
         sigma = l * min(2.0 * t1 / T, 2.0)
         tr = part.trailing_joints()
@@ -181,7 +186,7 @@ class SnakeController:
         psi_dot = (new - self.psi_cmd) / dt
         wheels = local_wheel_speeds(part, new, psi_dot)
         self.psi_cmd = new
-        self.t_local = t1
+        self.k_local += 1
         if not np.all(np.isfinite(new)) or not np.all(np.isfinite(wheels)):
             raise SnakeshapeError("controller produced a non-finite command")
         return Command(new.copy(), wheels, Mode.LOCAL, info, t1)

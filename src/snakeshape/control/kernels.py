@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from snakeshape.control.trajectory import BREAK_TOL
+
 try:  # pragma: no cover - depends on the install
     from numba import njit
 
@@ -137,6 +139,15 @@ def _exp_so3(phi):
 
 
 @njit(cache=True)
+def _phase(t, T):
+    tau = 2.0 * t / T
+    k = round(tau)
+    if 1 <= k <= 2 and abs(tau - k) < BREAK_TOL:
+        return float(k)
+    return tau
+
+
+@njit(cache=True)
 def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed_limit,
                t_idx, t_pts, p0, pmid, pend, R0, phi, T, t):  # fmt: skip
     n = psi.size
@@ -173,7 +184,7 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
         J[0, k], J[1, k], J[2, k] = v
         J[3, k], J[4, k], J[5, k] = axes[k, 0], axes[k, 1], axes[k, 2]
     # target trajectory (Eq. 12-16 on SO(3))
-    tau = 2.0 * t / T
+    tau = _phase(t, T)
     if tau < 1.0:
         pd = p0 + (pmid - p0) * tau
         vd = 2.0 * (pmid - p0) / T
@@ -183,8 +194,8 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
     else:
         pd = pend.copy()
         vd = np.zeros(3)
-    Rd = _mm(R0, _exp_so3(min(t / T, 1.0) * phi))
-    om = _mv(R0, phi) / T if t < T else np.zeros(3)
+    Rd = _mm(R0, _exp_so3(min(0.5 * tau, 1.0) * phi))
+    om = _mv(R0, phi) / T if tau < 2.0 else np.zeros(3)
     e = np.empty(6)
     e[:3] = pd - p
     Re = _mm(Rd, frames[n - 1].T.copy())

@@ -7,6 +7,12 @@ p0 → p_mid → p_end (Eq. 13); the orientation moves along the geodesic
 ``R_d = R0 exp(σ[φ]x)``, φ = log(R0^T R_end)^∨, σ = min(t/T, 1): the SO(3) form of
 Eq. 14's linear interpolation. The rear end slides forward along the original body
 by one wheel pitch (2l) in T.
+
+The feed-forward (ṗ_d, ω_d) jumps at τ = 1 and τ = 2, and a control period that
+starts there must use the segment that follows: a clock a round-off short of a
+breakpoint would feed one period of the old velocity forward (an error of
+Δt·Δv). Control loops therefore take t from a step count (k·Δt), and :func:`phase`
+also snaps τ onto a breakpoint within ``BREAK_TOL``.
 """
 
 from __future__ import annotations
@@ -18,6 +24,19 @@ import numpy as np
 from snakeshape.errors import require_positive
 from snakeshape.kinematics.deforming import PartState
 from snakeshape.kinematics.so3 import exp_so3, log_so3
+
+
+BREAK_TOL = 1e-9
+"""|τ - round(τ)| under which τ counts as on the breakpoint (relative round-off)."""
+
+
+def phase(t: float, T: float) -> float:
+    """τ = 2t/T (Eq. 15), snapped onto 1 or 2 within :data:`BREAK_TOL`."""
+    tau = 2.0 * t / T
+    k = round(tau)
+    if 1 <= k <= 2 and abs(tau - k) < BREAK_TOL:
+        return float(k)
+    return tau
 
 
 class TargetPoint(NamedTuple):
@@ -45,7 +64,7 @@ class TargetTrajectory:
 
     def at(self, t: float) -> TargetPoint:
         T = self.T
-        tau = 2.0 * t / T
+        tau = phase(t, T)
         if tau < 1.0:
             p = self.p0 + (self.p_mid - self.p0) * tau
             v = 2.0 * (self.p_mid - self.p0) / T
@@ -55,7 +74,7 @@ class TargetTrajectory:
         else:
             p = self.p_end
             v = np.zeros(3)
-        sigma = min(t / T, 1.0)
+        sigma = min(0.5 * tau, 1.0)
         R = self.R0 @ exp_so3(sigma * self.phi)
-        omega = self._omega if t < T else np.zeros(3)
+        omega = self._omega if tau < 2.0 else np.zeros(3)
         return TargetPoint(p, R, v, omega)
