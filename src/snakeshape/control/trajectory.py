@@ -25,7 +25,6 @@ from snakeshape.errors import require_positive
 from snakeshape.kinematics.deforming import PartState
 from snakeshape.kinematics.so3 import exp_so3, log_so3
 
-
 BREAK_TOL = 1e-9
 """|τ - round(τ)| under which τ counts as on the breakpoint (relative round-off)."""
 
