@@ -1,68 +1,128 @@
-"""TOML spec files: curve specs for ``snakeshape curve`` (schema in the README)."""
+"""TOML spec files: curve specs for ``snakeshape curve``, preview specs for ``snakeshape
+preview``, and the tables they share with scenarios (robot, ``[local]``, deforming part).
+
+Every table goes through :func:`snakeshape.config.reader.read_dataclass`; the
+file-format dataclasses below (``CurveFile``, ``ConstantSegment``, ...) hold the
+defaults of keys that are not fields of a model class. Keys, types, defaults and
+ranges: docs/configuration.md.
+"""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from snakeshape.autonomy.planner import PlannerSettings
+from snakeshape.config.bounds import BOUNDS, check_estimate, estimate_preview_seconds
+from snakeshape.config.reader import (
+    Custom,
+    in_file,
+    join,
+    read_dataclass,
+    read_value,
+    register,
+    show,
+)
+from snakeshape.config.toml import load_toml_file
 from snakeshape.control.evaluation import EvaluationWeights
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import ConfigError, SnakeshapeError
 from snakeshape.kinematics.curve import Constant, Curve, Helix, Piece, roll_curvature
 from snakeshape.kinematics.deforming import DeformingPart
-from snakeshape.kinematics.robot import RobotParams, load_toml_file, robot_from_spec
+from snakeshape.kinematics.robot import PRESETS, RobotParams
 
-_SEGMENT_KEYS = {
-    "constant": {"type", "length", "kappa_y", "kappa_p", "roll"},
-    "helix": {"type", "length", "curvature", "torsion", "phase", "roll"},
-}
+DEFAULT_PRESET = "t2-snake-3.1"
 
 
-def _number(table: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
-    if key not in table:
-        if default is None:
-            raise ConfigError(f"{where}: missing key '{key}'")
-        return default
-    v = table[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ConfigError(f"{where}.{key} must be a finite number, got {v!r}")
-    return float(v)
+# ------------------------------------------------------------------ robot
+def read_robot(value: Any, where: str = "robot") -> RobotParams:
+    """A ``robot`` entry: absent (the T² Snake-3.1), a preset name, or a table.
+
+    A table with ``preset = "..."`` changes that preset's keys; a table without one
+    must give every key but ``name`` (nothing is assumed silently).
+    """
+    if value is None:
+        return PRESETS[DEFAULT_PRESET]
+    if isinstance(value, str):
+        if value not in PRESETS:
+            raise ConfigError(
+                f"{where}: unknown robot preset {show(value)}; known presets: {sorted(PRESETS)}"
+            )
+        return PRESETS[value]
+    if not isinstance(value, dict):
+        raise ConfigError(f"{where} must be a preset name or a table, got {show(value)}")
+    table = dict(value)
+    preset = table.pop("preset", None)
+    if preset is None:
+        required = [f.name for f in fields(RobotParams) if f.name != "name"]
+        try:
+            return read_dataclass(
+                RobotParams, table, where, required=required, extra_keys=("preset",)
+            )
+        except ConfigError as exc:
+            if "missing key" in str(exc):
+                raise ConfigError(
+                    f"{exc} (or add preset = {DEFAULT_PRESET!r} to take the others from it)"
+                ) from None
+            raise
+    if not isinstance(preset, str) or preset not in PRESETS:
+        raise ConfigError(f"{where}.preset must be one of {sorted(PRESETS)}, got {show(preset)}")
+    return read_dataclass(RobotParams, table, where, base=PRESETS[preset], extra_keys=("preset",))
 
 
-def check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+# ------------------------------------------------------------------ curve spec
+@dataclass(frozen=True)
+class CurveFile:
+    """Top-level keys of a curve spec (besides ``robot`` and ``[[segments]]``)."""
+
+    roll: float = 0.0
+    s_head: float | None = None  # None: the curve's end
+
+
+@dataclass(frozen=True)
+class SegmentType:
+    type: str = "constant"
+
+
+@dataclass(frozen=True)
+class ConstantSegment:
+    """A ``[[segments]]`` entry of constant curvature (rolled by ``roll``, Eq. 2)."""
+
+    length: float
+    kappa_y: float = 0.0
+    kappa_p: float = 0.0
+    roll: float = 0.0
+
+
+@dataclass(frozen=True)
+class HelixSegment:
+    """A ``[[segments]]`` entry with ``type = "helix"``."""
+
+    length: float
+    curvature: float
+    torsion: float
+    phase: float = 0.0
+    roll: float = 0.0
 
 
 def segment_from_table(table: Any, where: str) -> Piece:
     """One ``[[segments]]`` entry: a constant piece (default) or a helix."""
     if not isinstance(table, dict):
-        raise ConfigError(f"{where} must be a table, got {table!r}")
-    kind = table.get("type", "constant")
-    if kind not in _SEGMENT_KEYS:
-        raise ConfigError(f"{where}.type must be one of {sorted(_SEGMENT_KEYS)}, got {kind!r}")
-    check_keys(table, _SEGMENT_KEYS[kind], where)
-    length = _number(table, "length", where)
-    if length <= 0:
-        raise ConfigError(f"{where}.length must be > 0, got {length}")
-    roll = _number(table, "roll", where, 0.0)
+        raise ConfigError(f"{where} must be a table, got {show(table)}")
+    kind = read_dataclass(SegmentType, {k: v for k, v in table.items() if k == "type"}, where)
+    rest = {k: v for k, v in table.items() if k != "type"}
     try:
-        if kind == "helix":
-            return Helix(
-                length,
-                _number(table, "curvature", where),
-                _number(table, "torsion", where),
-                _number(table, "phase", where, 0.0) + roll,
-            )
-        ky, kp = roll_curvature(
-            _number(table, "kappa_y", where, 0.0), _number(table, "kappa_p", where, 0.0), roll
-        )
-        return Constant(length, float(ky), float(kp))
+        if kind.type == "helix":
+            h = read_dataclass(HelixSegment, rest, where, extra_keys=("type",))
+            return Helix(h.length, h.curvature, h.torsion, h.phase + h.roll)
+        c = read_dataclass(ConstantSegment, rest, where, extra_keys=("type",))
+        ky, kp = roll_curvature(c.kappa_y, c.kappa_p, c.roll)
+        return Constant(c.length, float(ky), float(kp))
+    except ConfigError:
+        raise
     except SnakeshapeError as exc:
         raise ConfigError(f"{where}: {exc}") from None
 
@@ -77,28 +137,27 @@ class CurveSpec:
 
 
 def curve_spec_from_dict(data: dict[str, Any]) -> CurveSpec:
-    check_keys(data, {"robot", "roll", "s_head", "segments"}, "curve spec")
-    try:
-        robot = robot_from_spec(data.get("robot"))
-    except SnakeshapeError as exc:
-        raise ConfigError(f"robot: {exc}") from None
+    top = read_dataclass(CurveFile, data, "", extra_keys=("robot", "segments"))
+    robot = read_robot(data.get("robot"))
     segs = data.get("segments")
+    most = BOUNDS["CurveFile.segments"].max_items
     if not isinstance(segs, list) or not segs:
-        raise ConfigError("curve spec: needs at least one [[segments]] table")
+        raise ConfigError("segments: a curve spec needs at least one [[segments]] table")
+    if len(segs) > most:
+        raise ConfigError(f"segments: at most {most} [[segments]] tables, got {len(segs)}")
     pieces = [segment_from_table(t, f"segments[{i}]") for i, t in enumerate(segs)]
-    roll = _number(data, "roll", "curve spec", 0.0)
-    curve = Curve(pieces, 0.0, roll)
-    s_head = _number(data, "s_head", "curve spec", curve.s_end)
+    try:
+        curve = Curve(pieces, 0.0, top.roll)
+    except SnakeshapeError as exc:
+        raise ConfigError(f"segments: {exc}") from None
+    s_head = curve.s_end if top.s_head is None else top.s_head
     return CurveSpec(robot, curve, s_head)
 
 
 def load_spec(path: str | Path, parse: Any) -> Any:
     """Read a TOML spec and parse it; errors name the file and the field."""
     data = load_toml_file(path)
-    try:
-        return parse(data)
-    except ConfigError as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    return in_file(str(path), lambda: parse(data))
 
 
 def load_curve_spec(path: str | Path) -> CurveSpec:
@@ -106,33 +165,22 @@ def load_curve_spec(path: str | Path) -> CurveSpec:
     return load_spec(path, curve_spec_from_dict)
 
 
-# ------------------------------------------------------------------ preview
-@dataclass(frozen=True)
-class PreviewSpec:
-    """Everything ``snakeshape preview`` needs (schema in the README)."""
-
-    robot: RobotParams
-    initial_joint_angles: np.ndarray  # (2n-1,)
-    part: DeformingPart
-    settings: LocalSettings
-    duration: float
-    period: float
-
-
+# ------------------------------------------------------------------ shared tables
 def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> np.ndarray:
     """A full list of 2n-1 angles, or a table ``{joint number = angle}`` (others 0)."""
+    bound = BOUNDS["joint_angles"]
     if isinstance(value, list):
         if len(value) != robot.n_joints:
             raise ConfigError(f"{where} must list {robot.n_joints} angles, got {len(value)}")
-        arr = np.array([_number({"v": v}, "v", f"{where}[{i}]") for i, v in enumerate(value)])
+        arr = np.array([read_value(float, v, f"{where}[{i}]", bound) for i, v in enumerate(value)])
     elif isinstance(value, dict):
         arr = np.zeros(robot.n_joints)
-        for k in value:
+        for k, v in value.items():
             if not (isinstance(k, str) and k.isdigit() and 1 <= int(k) <= robot.n_joints):
                 raise ConfigError(
-                    f"{where}: joint key {k!r} must be a number in 1..{robot.n_joints}"
+                    f"{where}: joint key {show(k)} must be a number in 1..{robot.n_joints}"
                 )
-            arr[int(k) - 1] = _number(value, k, where)
+            arr[int(k) - 1] = read_value(float, v, join(where, k), bound)
     else:
         raise ConfigError(f"{where} must be a list of angles or a table of joint = angle")
     lim = robot.joint_limits
@@ -145,80 +193,110 @@ def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> np.nda
     return arr
 
 
+_WEIGHT_KEYS = ("weights", "psi_th")
+register(LocalSettings, hidden={"weights", "extra_targets"})
+
+
 def local_settings_from_table(table: Any, where: str = "local") -> LocalSettings:
-    """A `[local]` table (preview spec, scenario phase, planner base) as settings."""
+    """A ``[local]`` table (preview spec, scenario phase, planner base) as settings.
+
+    ``weights = [a1, a2, a3]`` and ``psi_th`` fill :class:`EvaluationWeights` (Eq. 18-22).
+    """
     if not isinstance(table, dict):
-        raise ConfigError(f"[{where}] must be a table")
-    allowed = {"target_point", "gain", "k_v", "weights", "psi_th", "T", "sigma_eps",
-               "damping_max", "safety_band", "switch_back_after"}  # fmt: skip
-    check_keys(table, allowed, f"[{where}]")
-    kw: dict[str, Any] = {}
-    for key in ("k_v", "T", "sigma_eps", "damping_max", "safety_band", "switch_back_after"):
-        if key in table:
-            kw[key] = _number(table, key, where)
-    if "gain" in table:
-        g = table["gain"]
-        kw["gain"] = tuple(g) if isinstance(g, list) else g
-    if "target_point" in table:
-        tp = table["target_point"]
-        if not isinstance(tp, list) or len(tp) != 3:
-            raise ConfigError(f"{where}.target_point must be [x, y, z] in metres, got {tp!r}")
-        kw["target_point"] = tuple(_number({"v": v}, "v", f"{where}.target_point") for v in tp)
-    w = table.get("weights", [1.5, 0.0, 2.0])
-    if not isinstance(w, list) or len(w) != 3:
-        raise ConfigError(f"{where}.weights must be [a1, a2, a3], got {w!r}")
+        raise ConfigError(f"{where} must be a table, got {show(table)}")
+    rest = {k: v for k, v in table.items() if k not in _WEIGHT_KEYS}
+    wkw: dict[str, Any] = {}
+    if "weights" in table:
+        a = read_value(tuple[float, float, float], table["weights"], join(where, "weights"),
+                       BOUNDS["LocalSettings.weights"])  # fmt: skip
+        wkw.update(a1=a[0], a2=a[1], a3=a[2])
+    if "psi_th" in table:
+        wkw["psi_th"] = read_value(float, table["psi_th"], join(where, "psi_th"),
+                                   BOUNDS["LocalSettings.psi_th"])  # fmt: skip
+    settings = read_dataclass(LocalSettings, rest, where, extra_keys=_WEIGHT_KEYS)
     try:
-        kw["weights"] = EvaluationWeights(
-            a1=float(w[0]), a2=float(w[1]), a3=float(w[2]),
-            psi_th=_number(table, "psi_th", where, 0.5),
-        )  # fmt: skip
-        return LocalSettings(**kw)
-    except (SnakeshapeError, TypeError, ValueError) as exc:
-        raise ConfigError(f"[{where}]: {exc}") from None
+        return replace(settings, weights=EvaluationWeights(**wkw)) if wkw else settings
+    except SnakeshapeError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+register(PlannerSettings, custom={"local": Custom("base", local_settings_from_table)})
+
+
+@dataclass(frozen=True)
+class PartTable:
+    """``[deforming]``: the wheels at the ends of the deforming part."""
+
+    front_wheel: int
+    rear_wheel: int
 
 
 def part_from_table(table: Any, robot: RobotParams, where: str = "deforming") -> DeformingPart:
     """A table with front_wheel and rear_wheel as a deforming part."""
-    if not isinstance(table, dict):
-        raise ConfigError(f"[{where}] must be a table with front_wheel and rear_wheel")
-    check_keys(table, {"front_wheel", "rear_wheel"}, f"[{where}]")
-    for k in ("front_wheel", "rear_wheel"):
-        if k not in table:
-            raise ConfigError(f"[{where}]: missing key '{k}'")
-        if not isinstance(table[k], int) or isinstance(table[k], bool):
-            raise ConfigError(f"[{where}].{k} must be an integer wheel number")
+    p = read_dataclass(PartTable, table, where)
     try:
-        return DeformingPart(robot, table["front_wheel"], table["rear_wheel"])
+        return DeformingPart(robot, p.front_wheel, p.rear_wheel)
     except SnakeshapeError as exc:
-        raise ConfigError(f"[{where}]: {exc}") from None
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+# ------------------------------------------------------------------ preview spec
+@dataclass(frozen=True)
+class PreviewFile:
+    """Top-level keys of a preview spec (besides its tables)."""
+
+    duration: float | None = None  # None: the target trajectory's T
+    period: float = 0.05
+
+
+@dataclass(frozen=True)
+class PreviewSpec:
+    """Everything ``snakeshape preview`` needs (schema in docs/configuration.md)."""
+
+    robot: RobotParams
+    initial_joint_angles: np.ndarray  # (2n-1,)
+    part: DeformingPart
+    settings: LocalSettings
+    duration: float
+    period: float
 
 
 def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
-    check_keys(
-        data,
-        {"robot", "initial_joint_angles", "deforming", "local", "duration", "period"},
-        "preview spec",
-    )
-    try:
-        robot = robot_from_spec(data.get("robot"))
-    except SnakeshapeError as exc:
-        raise ConfigError(f"robot: {exc}") from None
+    """A preview spec; a target trajectory longer than the preview (``T > duration``)
+    and a run estimated beyond the computing bound are refused."""
+    tables = ("robot", "initial_joint_angles", "deforming", "local")
+    top = read_dataclass(PreviewFile, data, "", extra_keys=tables)
+    robot = read_robot(data.get("robot"))
     psi0 = joint_vector_from_spec(
         data.get("initial_joint_angles", {}), robot, "initial_joint_angles"
     )
     if "deforming" not in data:
-        raise ConfigError("preview spec: missing [deforming] table")
+        raise ConfigError("deforming: a preview spec needs a [deforming] table")
     part = part_from_table(data["deforming"], robot)
     settings = local_settings_from_table(data.get("local", {}))
-    duration = _number(data, "duration", "preview spec", settings.T)
-    period = _number(data, "period", "preview spec", 0.05)
-    if duration <= 0 or period <= 0 or period > duration:
+    duration = settings.T if top.duration is None else top.duration
+    if top.period > duration:
+        raise ConfigError(f"period = {top.period} s is longer than duration = {duration} s")
+    if duration + 1e-9 < settings.T:
         raise ConfigError(
-            f"preview spec: need 0 < period ≤ duration, got period={period}, duration={duration}"
+            f"local.T = {settings.T} s is longer than duration = {duration} s: the target "
+            "trajectory would be cut off (make duration ≥ T)"
         )
-    return PreviewSpec(robot, psi0, part, settings, duration, period)
+    est = estimate_preview_seconds(part.n_c, duration, top.period)
+    check_estimate(
+        f"preview: {duration / top.period:.0f} steps of a {part.n_c}-joint part", est,
+        "shorten duration or lengthen period",
+    )  # fmt: skip
+    return PreviewSpec(robot, psi0, part, settings, duration, top.period)
 
 
 def load_preview_spec(path: str | Path) -> PreviewSpec:
     """Read a preview spec TOML file."""
     return load_spec(path, preview_spec_from_dict)
+
+
+def check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
+    """Refuse keys of ``table`` outside ``allowed`` (kept for callers outside the reader)."""
+    unknown = sorted(map(str, set(table) - allowed))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from snakeshape.autonomy.planner import PlannerSettings
 from snakeshape.autonomy.stuck import StuckRule
+from snakeshape.config.reader import read_dataclass
+from snakeshape.config.specs import local_settings_from_table  # noqa: F401  (registers [local])
 from snakeshape.drivers.operator import OperatorSettings
 from snakeshape.errors import SnakeshapeError, require_positive
 
@@ -38,3 +41,9 @@ def check_method(method: str) -> str:
     if method not in METHODS:
         raise SnakeshapeError(f"unknown method {method!r}; known methods: {list(METHODS)}")
     return method
+
+
+def autonomy_settings_from_table(table: Any, where: str = "autonomy") -> AutonomySettings:
+    """``[autonomy]`` with its ``[autonomy.rule]``, ``.operator``, ``.planner`` and
+    ``.planner.local`` tables, every key type- and range-checked (ConfigError naming it)."""
+    return read_dataclass(AutonomySettings, table, where)

@@ -1,7 +1,9 @@
 """Scenarios: a robot, a world, a start and a sequence of phases, read from TOML.
 
 Built-in scenarios live in ``snakeshape/data/scenarios/*.toml``; a path to any
-TOML file with the same schema (README) works too.
+TOML file with the same schema (docs/configuration.md) works too. Every table is
+read by :func:`snakeshape.config.reader.read_dataclass` when the file loads, the
+``[autonomy]`` table included, so a bad key anywhere fails before any run starts.
 """
 
 from __future__ import annotations
@@ -12,16 +14,19 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from snakeshape.config.bounds import MAX_PRISMS, check_estimate, estimate_sim_seconds
+from snakeshape.config.reader import Custom, in_file, read_call, read_dataclass, register, show
 from snakeshape.config.specs import (
-    _number,
-    check_keys,
     joint_vector_from_spec,
     local_settings_from_table,
     part_from_table,
+    read_robot,
 )
+from snakeshape.config.toml import load_toml_file
 from snakeshape.control.local_control import LocalSettings
+from snakeshape.drivers.settings import AutonomySettings, autonomy_settings_from_table
 from snakeshape.errors import ConfigError, SnakeshapeError
-from snakeshape.kinematics.robot import RobotParams, load_toml_file, robot_from_spec
+from snakeshape.kinematics.robot import RobotParams
 from snakeshape.sim.model import SimParams
 from snakeshape.sim.terrain import (
     Box,
@@ -57,6 +62,9 @@ class Phase:
     local: LocalSettings | None = None
 
 
+register(Phase, {"local": Custom("local", local_settings_from_table)})
+
+
 @dataclass(frozen=True)
 class Success:
     """When a run counts as recovered: the last phase moves at ≥ ``resume_ratio`` of
@@ -83,7 +91,7 @@ class Scenario:
     phases: tuple[Phase, ...]
     success: Success = field(default_factory=Success)
     terrain_params: dict[str, Any] = field(default_factory=dict)
-    autonomy: dict[str, Any] | None = None
+    autonomy: AutonomySettings | None = None
 
     def without_recovery(self) -> Scenario:
         """Local phases replaced by shape shift at the previous phase's command."""
@@ -102,137 +110,142 @@ class Scenario:
         return self.settle + sum(p.duration for p in self.phases)
 
 
-INT_KEYS = ("seed", "rows", "cols", "max_level", "first_joint", "last_joint")
+# ------------------------------------------------------------------ file schema
+@dataclass(frozen=True)
+class ScenarioFile:
+    """Top-level keys of a scenario file (besides its tables)."""
+
+    name: str = ""  # "": the file name without .toml
+    description: str = ""
+    period: float = 0.05
+
+
+@dataclass(frozen=True)
+class StartTable:
+    """``[start]``: where the robot starts and how long it settles."""
+
+    head_position: tuple[float, float, float] | None = None  # None: on the floor, at 0
+    head_yaw: float = 0.0
+    settle: float = 1.0
+
+
+@dataclass(frozen=True)
+class TerrainTable:
+    """``[terrain]`` keys common to every kind (the others are the generator's)."""
+
+    kind: str = "flat"
+    boxes: tuple[Box, ...] = ()
+
+
+TABLES = ("robot", "sim", "terrain", "start", "phases", "success", "autonomy")
 GENERATORS: dict[str, Callable[..., Terrain]] = {
     "step-field": random_step_field,
     "belly-random": random_belly_obstacles,
 }
+TERRAIN_KINDS: dict[str, Callable[..., Terrain]] = {
+    "flat": flat,
+    "belly-box": belly_box,
+    "step": single_step,
+    **GENERATORS,
+}
 
 
-def _terrain_params(table: Any) -> dict[str, Any]:
-    """The keyword arguments of a seeded terrain generator (to reseed it later)."""
-    if not isinstance(table, dict) or table.get("kind") not in GENERATORS:
-        return {}
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        if k in ("kind", "boxes"):
-            continue
-        out[k] = int(v) if k in INT_KEYS else float(v)
-    return out
-
-
-def _terrain(table: Any) -> Terrain:
+def _terrain(table: Any) -> tuple[Terrain, dict[str, Any]]:
+    """The terrain and, for a seeded generator, its keyword arguments (to reseed it)."""
     if table is None:
-        return flat()
+        return flat(), {}
     if not isinstance(table, dict):
-        raise ConfigError("[terrain] must be a table")
-    kind = table.get("kind", "flat")
-    t = {k: v for k, v in table.items() if k not in ("kind", "boxes")}
+        raise ConfigError(f"terrain must be a table, got {show(table)}")
+    common = read_dataclass(
+        TerrainTable, {k: v for k, v in table.items() if k in ("kind", "boxes")}, "terrain"
+    )
+    make = TERRAIN_KINDS[common.kind]
+    rest = {k: v for k, v in table.items() if k not in ("kind", "boxes")}
+    kw = read_call(make, rest, "terrain", extra_keys=("kind", "boxes"))
     try:
-        if kind == "flat":
-            check_keys(t, set(), "[terrain] (flat)")
-            base = flat()
-        elif kind == "belly-box":
-            check_keys(t, {"x", "length", "width", "height"}, "[terrain] (belly-box)")
-            base = belly_box(**{k: _number(t, k, "terrain") for k in t})
-        elif kind == "step":
-            check_keys(t, {"x", "height", "depth", "width"}, "[terrain] (step)")
-            base = single_step(**{k: _number(t, k, "terrain") for k in t})
-        elif kind == "step-field":
-            check_keys(t, {"seed", "x0", "rows", "cols", "cell", "step", "max_difference",
-                           "max_level"}, "[terrain] (step-field)")  # fmt: skip
-            base = random_step_field(**_terrain_params(table))
-        elif kind == "belly-random":
-            check_keys(t, {"seed", "link_length", "first_joint", "last_joint", "two_probability",
-                           "min_height", "max_height", "min_length", "max_length", "width"},
-                       "[terrain] (belly-random)")  # fmt: skip
-            base = random_belly_obstacles(**_terrain_params(table))
-        else:
-            raise ConfigError(
-                "[terrain].kind must be one of flat, belly-box, step, step-field, belly-random; "
-                f"got {kind!r}"
-            )
-        extra = []
-        for i, b in enumerate(table.get("boxes", [])):
-            if not isinstance(b, dict):
-                raise ConfigError(f"terrain.boxes[{i}] must be a table")
-            check_keys(b, {"x", "y", "length", "width", "height", "name"}, f"terrain.boxes[{i}]")
-            kw: dict[str, Any] = {
-                k: (v if k == "name" else _number(b, k, f"terrain.boxes[{i}]"))
-                for k, v in b.items()
-            }
-            extra.append(Box(**kw))
+        base = make(**kw)
     except SnakeshapeError as exc:
-        if isinstance(exc, ConfigError):
-            raise
-        raise ConfigError(f"[terrain]: {exc}") from None
-    return Terrain(base.boxes + tuple(extra), base.kind)
+        raise ConfigError(f"terrain: {exc}") from None
+    n_boxes = len(base.boxes) + len(common.boxes)
+    if n_boxes > MAX_PRISMS:
+        raise ConfigError(f"terrain: {n_boxes} boxes; at most {MAX_PRISMS}")
+    params = kw if common.kind in GENERATORS else {}
+    return Terrain(base.boxes + common.boxes, base.kind), params
 
 
-def _phase(t: Any, i: int, robot: RobotParams) -> Phase:
+def _phase(t: Any, i: int, robot: RobotParams, period: float) -> Phase:
     where = f"phases[{i}]"
     if not isinstance(t, dict):
-        raise ConfigError(f"{where} must be a table")
-    check_keys(t, {"name", "mode", "duration", "v_c", "kappa_y", "kappa_p", "front_wheel",
-                   "rear_wheel", "local"}, where)  # fmt: skip
-    mode = t.get("mode", "shape_shift")
-    if mode not in MODES:
-        raise ConfigError(f"{where}.mode must be one of {MODES}, got {mode!r}")
-    dur = _number(t, "duration", where)
-    if dur <= 0:
-        raise ConfigError(f"{where}.duration must be > 0, got {dur}")
-    ph = Phase(
-        str(t.get("name", f"phase {i + 1}")), mode, dur,
-        _number(t, "v_c", where, 0.0), _number(t, "kappa_y", where, 0.0),
-        _number(t, "kappa_p", where, 0.0),
-    )  # fmt: skip
-    if mode == "local":
-        part = part_from_table(
-            {"front_wheel": t.get("front_wheel"), "rear_wheel": t.get("rear_wheel")}, robot, where
+        raise ConfigError(f"{where} must be a table, got {show(t)}")
+    table = {"name": f"phase {i + 1}", "mode": "shape_shift", **t}
+    ph = read_dataclass(Phase, table, where)
+    steps = ph.duration / period
+    if steps < 1.0 - 1e-9:
+        raise ConfigError(
+            f"{where}.duration = {ph.duration} s is shorter than the control period "
+            f"({period} s): the phase would not run"
         )
-        settings = local_settings_from_table(t.get("local", {}), f"{where}.local")
-        ph = replace(ph, front_wheel=part.front_wheel, rear_wheel=part.rear_wheel,
-                     local=replace(settings, switch_back_after=None))  # fmt: skip
-    return ph
+    if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+        raise ConfigError(
+            f"{where}.duration = {ph.duration} s is not a whole number of control periods "
+            f"({period} s): it would run {round(steps) * period:.6g} s"
+        )
+    local_only = [k for k in ("front_wheel", "rear_wheel", "local") if k in t]
+    if ph.mode == "shape_shift":
+        if local_only:
+            raise ConfigError(f"{where}: {local_only} apply to mode = 'local' only")
+        return ph
+    drive_only = [k for k in ("v_c", "kappa_y", "kappa_p") if k in t]
+    if drive_only:
+        raise ConfigError(f"{where}: {drive_only} apply to mode = 'shape_shift' only")
+    part = part_from_table({k: t[k] for k in ("front_wheel", "rear_wheel") if k in t}, robot, where)
+    settings = ph.local or LocalSettings()
+    return replace(ph, front_wheel=part.front_wheel, rear_wheel=part.rear_wheel,
+                   local=replace(settings, switch_back_after=None))  # fmt: skip
 
 
 def scenario_from_dict(data: dict[str, Any], name: str) -> Scenario:
-    check_keys(data, {"name", "description", "robot", "sim", "terrain", "start", "period",
-                      "phases", "success", "autonomy"}, "scenario")  # fmt: skip
-    try:
-        robot = robot_from_spec(data.get("robot"))
-        sim = SimParams.from_dict(data.get("sim", {}))
-    except SnakeshapeError as exc:
-        raise ConfigError(str(exc)) from None
-    terrain = _terrain(data.get("terrain"))
-    start = data.get("start", {})
-    check_keys(start, {"head_position", "head_yaw", "joint_angles", "settle"}, "[start]")
-    hp = start.get("head_position", [0.0, 0.0, robot.wheel_radius + 0.001])
-    if not (isinstance(hp, list) and len(hp) == 3):
-        raise ConfigError("[start].head_position must be [x, y, z] in metres")
-    hp = tuple(_number({"v": v}, "v", "[start].head_position") for v in hp)
-    q0 = joint_vector_from_spec(start.get("joint_angles", {}), robot, "[start].joint_angles")
-    phases = data.get("phases", [])
-    autonomy = data.get("autonomy")
-    if autonomy is not None and not isinstance(autonomy, dict):
-        raise ConfigError("[autonomy] must be a table")
-    if autonomy is None and (not isinstance(phases, list) or not phases):
-        raise ConfigError("scenario needs at least one [[phases]] table (or an [autonomy] table)")
-    succ = data.get("success", {})
-    check_keys(succ, {"resume_ratio", "stuck_ratio", "clear_x"}, "[success]")
-    success = Success(
-        _number(succ, "resume_ratio", "success", 0.8),
-        _number(succ, "stuck_ratio", "success", 0.2),
-        _number(succ, "clear_x", "success") if "clear_x" in succ else None,
+    """A scenario from a parsed TOML document; ``name`` if the file gives none."""
+    top = read_dataclass(ScenarioFile, data, "", extra_keys=TABLES)
+    robot = read_robot(data.get("robot"))
+    sim = read_dataclass(SimParams, data.get("sim", {}), "sim")
+    if top.period < sim.timestep - 1e-12:
+        raise ConfigError(
+            f"period = {top.period} s is shorter than sim.timestep = {sim.timestep} s"
+        )
+    terrain, terrain_params = _terrain(data.get("terrain"))
+    start_t = data.get("start", {})
+    start = read_dataclass(StartTable, start_t, "start", extra_keys=("joint_angles",))
+    q0 = joint_vector_from_spec(
+        start_t.get("joint_angles", {}) if isinstance(start_t, dict) else {}, robot,
+        "start.joint_angles",
+    )  # fmt: skip
+    hp = start.head_position or (0.0, 0.0, robot.wheel_radius + 0.001)
+    autonomy = None
+    if "autonomy" in data:
+        autonomy = autonomy_settings_from_table(data["autonomy"], "autonomy")
+    phases_t = data.get("phases", [])
+    if not isinstance(phases_t, list):
+        raise ConfigError("phases must be an array of [[phases]] tables")
+    if autonomy is None and not phases_t:
+        raise ConfigError("phases: a scenario needs at least one [[phases]] table (or [autonomy])")
+    if autonomy is not None and phases_t:
+        raise ConfigError("phases: a field scenario ([autonomy]) takes no [[phases]]")
+    if len(phases_t) > 1000:
+        raise ConfigError(f"phases: at most 1000 [[phases]] tables, got {len(phases_t)}")
+    phases = tuple(_phase(p, i, robot, top.period) for i, p in enumerate(phases_t))
+    success = read_dataclass(Success, data.get("success", {}), "success")
+    sim_s = start.settle + (
+        autonomy.time_limit if autonomy is not None else sum(p.duration for p in phases)
     )
-    period = _number(data, "period", "scenario", 0.05)
-    if period <= 0:
-        raise ConfigError(f"scenario.period must be > 0, got {period}")
+    est = estimate_sim_seconds(robot.n_wheels, sim_s, sim.timestep, top.period)
+    check_estimate(
+        f"scenario: {sim_s:.0f} s simulated at {sim.timestep} s steps with {robot.n_wheels} wheels",
+        est, "shorten the phases (or autonomy.time_limit), raise sim.timestep or the period",
+    )  # fmt: skip
     return Scenario(
-        str(data.get("name", name)), str(data.get("description", "")), robot, sim, terrain, hp,
-        _number(start, "head_yaw", "[start]", 0.0), q0, _number(start, "settle", "[start]", 1.0),
-        period, tuple(_phase(p, i, robot) for i, p in enumerate(phases)), success,
-        _terrain_params(data.get("terrain")), autonomy,
+        top.name or name, top.description, robot, sim, terrain, hp, start.head_yaw, q0,
+        start.settle, top.period, phases, success, terrain_params, autonomy,
     )  # fmt: skip
 
 
@@ -254,7 +267,4 @@ def load_scenario(name_or_path: str) -> Scenario:
                 f"(or give the path of a scenario .toml file)"
             )
     data = load_toml_file(path)
-    try:
-        return scenario_from_dict(data, path.stem)
-    except ConfigError as exc:
-        raise ConfigError(f"{path.name}: {exc}") from None
+    return in_file(path.name, lambda: scenario_from_dict(data, path.stem))

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -24,6 +23,7 @@ import numpy as np
 import tomli_w
 from numpy.typing import ArrayLike
 
+from snakeshape.config.toml import load_toml_file
 from snakeshape.errors import ConfigError, SnakeshapeError, require_positive
 
 
@@ -104,38 +104,24 @@ class RobotParams:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RobotParams:
-        """Build from a mapping; unknown keys are refused by name."""
+        """Build from a robot table (see :func:`snakeshape.config.specs.read_robot`)."""
+        from snakeshape.config.specs import read_robot
+
         if not isinstance(data, dict):
             raise ConfigError(f"robot must be a table or a preset name, got {data!r}")
-        data = dict(data)
-        preset = data.pop("preset", None)
-        base = preset_robot(preset).to_dict() if preset is not None else {}
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown robot key(s) {unknown}; allowed: {sorted(known)}")
-        base.update(data)
-        return cls(**base)
+        return read_robot(data)
 
     def save_toml(self, path: str | Path) -> None:
         Path(path).write_text(tomli_w.dumps(self.to_dict()))
 
     @classmethod
     def load_toml(cls, path: str | Path) -> RobotParams:
-        return cls.from_dict(load_toml_file(path))
+        """Read a robot TOML file (a robot table at the top level)."""
+        from snakeshape.config.reader import in_file
+        from snakeshape.config.specs import read_robot
 
-
-def load_toml_file(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file, turning I/O and syntax errors into :class:`ConfigError`."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read {p}: {exc.strerror or exc}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p} is not valid TOML: {exc}") from None
+        data = load_toml_file(path)
+        return in_file(str(path), lambda: read_robot(data, ""))
 
 
 PRESETS: dict[str, RobotParams] = {
@@ -156,11 +142,9 @@ def preset_robot(name: str) -> RobotParams:
 
 def robot_from_spec(value: Any) -> RobotParams:
     """A spec's ``robot`` entry: a preset name or a table (optionally with ``preset``)."""
-    if value is None:
-        return preset_robot("t2-snake-3.1")
-    if isinstance(value, str):
-        return preset_robot(value)
-    return RobotParams.from_dict(value)
+    from snakeshape.config.specs import read_robot
+
+    return read_robot(value)
 
 
 class BodyPose(NamedTuple):

@@ -1,0 +1,259 @@
+"""Documented physical bounds of every number in a spec or scenario file.
+
+A key ``"Owner.field"`` names a dataclass (or terrain generator) and its field.
+The bounds are wide enough for any robot of this kind (a 5 mm to 2 m link, up to
+40 wheel axles) and narrow enough that a value near 1e300 or 1e-9 is refused
+before any work starts. ``docs/configuration.md`` lists them per table.
+
+Where the cost of a run grows with a parameter (wheels, duration, a tiny period),
+:func:`estimate_sim_seconds` and :func:`estimate_preview_seconds` estimate the
+computing time first and the loaders refuse a run above :data:`MAX_ESTIMATE_S`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from snakeshape.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Bound:
+    """Allowed values: ``lo ≤ v ≤ hi`` (numbers, each entry of a list), one of ``choices``
+    (strings), at most ``max_items`` list entries and ``max_len`` characters."""
+
+    lo: float | None = None
+    hi: float | None = None
+    unit: str = ""
+    choices: tuple[str, ...] = ()
+    max_items: int = 100
+    max_len: int = 10_000
+
+    def describe(self) -> str:
+        if self.choices:
+            return f"one of {list(self.choices)}"
+        if self.lo is None and self.hi is None:
+            return ""
+        lo = "-∞" if self.lo is None else _num(self.lo)
+        hi = "∞" if self.hi is None else _num(self.hi)
+        return f"in [{lo}, {hi}]" + (f" {self.unit}" if self.unit else "")
+
+    def check(self, v: Any, where: str) -> None:
+        if isinstance(v, str):
+            if self.choices and v not in self.choices:
+                raise ConfigError(f"{where} must be one of {list(self.choices)}, got {v[:60]!r}")
+            if len(v) > self.max_len:
+                raise ConfigError(f"{where} has {len(v)} characters; at most {self.max_len}")
+            return
+        if (self.lo is not None and v < self.lo) or (self.hi is not None and v > self.hi):
+            raise ConfigError(f"{where} = {_num(v)} is outside the allowed range {self.describe()}")
+
+
+def _num(x: float) -> str:
+    if isinstance(x, int) and not isinstance(x, bool):
+        return str(x)
+    return f"{x:.6g}"
+
+
+def default_bound(tp: Any) -> Bound | None:
+    """The catch-all bound of a key the table below does not list."""
+    if tp is float:
+        return Bound(-1e6, 1e6)
+    if tp is int:
+        return Bound(-1_000_000_000, 1_000_000_000)
+    if tp is str:
+        return Bound()
+    return None
+
+
+def _b(lo: float | None, hi: float | None, unit: str = "", **kw: Any) -> Bound:
+    return Bound(lo, hi, unit, **kw)
+
+
+ANGLE = _b(-100.0, 100.0, "rad")
+CURVATURE = _b(-100.0, 100.0, "1/m")  # a 1 cm radius: far beyond any joint limit
+POSITION = _b(-1000.0, 1000.0, "m")
+SIZE = _b(1e-3, 100.0, "m")
+DURATION = _b(1e-3, 3600.0, "s")
+SEED = _b(0, 2**63 - 1)
+WHEELS = _b(1, 40)
+TERRAIN_KINDS = ("flat", "belly-box", "step", "step-field", "belly-random")
+PHASE_MODES = ("shape_shift", "local")
+METHODS = ("shape-shift", "paper", "auto")
+
+BOUNDS: dict[str, Bound] = {
+    # robot (kinematics.robot.RobotParams)
+    "RobotParams.n_wheels": _b(2, 40),
+    "RobotParams.link_length": _b(0.005, 2.0, "m"),
+    "RobotParams.yaw_limit": _b(0.01, math.pi, "rad"),
+    "RobotParams.pitch_limit": _b(0.01, math.pi, "rad"),
+    "RobotParams.wheel_radius": _b(0.002, 1.0, "m"),
+    "RobotParams.wheel_offset": _b(0.002, 2.0, "m"),
+    "RobotParams.joint_speed_limit": _b(0.01, 100.0, "rad/s"),
+    "RobotParams.name": Bound(max_len=100),
+    # [sim] (sim.model.SimParams)
+    "SimParams.timestep": _b(1e-4, 0.02, "s"),
+    "SimParams.link_mass": _b(1e-3, 100.0, "kg"),
+    "SimParams.wheel_mass": _b(1e-3, 100.0, "kg"),
+    "SimParams.link_width": _b(1e-3, 2.0, "m"),
+    "SimParams.link_height": _b(1e-3, 2.0, "m"),
+    "SimParams.link_fill": _b(0.05, 1.0),
+    "SimParams.wheel_width": _b(1e-3, 2.0, "m"),
+    "SimParams.joint_kp": _b(1e-3, 1e5, "N·m/rad"),
+    "SimParams.joint_kv": _b(1e-4, 1e4, "N·m·s/rad"),
+    "SimParams.joint_torque": _b(1e-3, 1e4, "N·m"),
+    "SimParams.joint_damping": _b(0.0, 1e3, "N·m·s/rad"),
+    "SimParams.joint_armature": _b(0.0, 10.0, "kg·m²"),
+    "SimParams.wheel_kv": _b(1e-4, 1e4, "N·m·s/rad"),
+    "SimParams.wheel_torque": _b(1e-3, 1e4, "N·m"),
+    "SimParams.wheel_armature": _b(1e-6, 10.0, "kg·m²"),
+    "SimParams.wheel_friction": _b(1e-4, 10.0),
+    "SimParams.belly_friction": _b(1e-4, 10.0),
+    "SimParams.head_wheel_friction": _b(1e-4, 10.0),
+    "SimParams.floor_friction": _b(1e-4, 10.0),
+    "SimParams.impratio": _b(1.0, 100.0),
+    # curve spec
+    "CurveFile.roll": ANGLE,
+    "CurveFile.s_head": POSITION,
+    "CurveFile.segments": Bound(max_items=1000),
+    "ConstantSegment.length": SIZE,
+    "ConstantSegment.kappa_y": CURVATURE,
+    "ConstantSegment.kappa_p": CURVATURE,
+    "ConstantSegment.roll": ANGLE,
+    "HelixSegment.length": SIZE,
+    "HelixSegment.curvature": CURVATURE,
+    "HelixSegment.torsion": CURVATURE,
+    "HelixSegment.phase": ANGLE,
+    "HelixSegment.roll": ANGLE,
+    "SegmentType.type": Bound(choices=("constant", "helix")),
+    # preview spec and [local] tables
+    "PreviewFile.duration": DURATION,
+    "PreviewFile.period": _b(1e-3, 1.0, "s"),
+    "PartTable.front_wheel": WHEELS,
+    "PartTable.rear_wheel": WHEELS,
+    "joint_angles": _b(-math.pi, math.pi, "rad"),
+    "LocalSettings.target_point": _b(-10.0, 10.0, "m"),
+    "LocalSettings.gain": _b(1e-6, 1e4),
+    "LocalSettings.k_v": _b(-1e3, 0.0),
+    "LocalSettings.T": DURATION,
+    "LocalSettings.sigma_eps": _b(1e-6, 1.0),
+    "LocalSettings.damping_max": _b(0.0, 10.0),
+    "LocalSettings.safety_band": _b(1e-3, 2 * math.pi, "rad"),
+    "LocalSettings.switch_back_after": DURATION,
+    "LocalSettings.weights": _b(0.0, 1e3),
+    "LocalSettings.psi_th": _b(1e-3, math.pi, "rad"),
+    # scenario
+    "ScenarioFile.name": Bound(max_len=200),
+    "ScenarioFile.period": _b(1e-3, 1.0, "s"),
+    "StartTable.head_position": POSITION,
+    "StartTable.head_yaw": ANGLE,
+    "StartTable.settle": _b(0.0, 60.0, "s"),
+    "Phase.name": Bound(max_len=200),
+    "Phase.mode": Bound(choices=PHASE_MODES),
+    "Phase.duration": DURATION,
+    "Phase.v_c": _b(-2.0, 2.0, "m/s"),
+    "Phase.kappa_y": CURVATURE,
+    "Phase.kappa_p": CURVATURE,
+    "Phase.front_wheel": WHEELS,
+    "Phase.rear_wheel": WHEELS,
+    "Success.resume_ratio": _b(0.0, 2.0),
+    "Success.stuck_ratio": _b(0.0, 1.0),
+    "Success.clear_x": POSITION,
+    "TerrainTable.kind": Bound(choices=TERRAIN_KINDS),
+    "TerrainTable.boxes": Bound(max_items=2000),
+    "Box.x": POSITION,
+    "Box.y": POSITION,
+    "Box.length": SIZE,
+    "Box.width": SIZE,
+    "Box.height": _b(1e-3, 10.0, "m"),
+    "Box.name": Bound(max_len=100),
+    "single_step.x": POSITION,
+    "single_step.height": _b(1e-3, 10.0, "m"),
+    "single_step.depth": SIZE,
+    "single_step.width": SIZE,
+    "belly_box.x": POSITION,
+    "belly_box.length": SIZE,
+    "belly_box.width": SIZE,
+    "belly_box.height": _b(1e-3, 10.0, "m"),
+    "random_step_field.seed": SEED,
+    "random_step_field.x0": POSITION,
+    "random_step_field.rows": _b(1, 200),
+    "random_step_field.cols": _b(1, 200),
+    "random_step_field.cell": _b(0.01, 10.0, "m"),
+    "random_step_field.step": _b(1e-3, 10.0, "m"),
+    "random_step_field.max_difference": _b(0.0, 100.0, "m"),
+    "random_step_field.max_level": _b(0, 1000),
+    "random_belly_obstacles.seed": SEED,
+    "random_belly_obstacles.link_length": _b(0.005, 2.0, "m"),
+    "random_belly_obstacles.first_joint": _b(1, 79),
+    "random_belly_obstacles.last_joint": _b(1, 79),
+    "random_belly_obstacles.two_probability": _b(0.0, 1.0),
+    "random_belly_obstacles.min_height": _b(1e-3, 10.0, "m"),
+    "random_belly_obstacles.max_height": _b(1e-3, 10.0, "m"),
+    "random_belly_obstacles.min_length": _b(1e-3, 10.0, "m"),
+    "random_belly_obstacles.max_length": _b(1e-3, 10.0, "m"),
+    "random_belly_obstacles.width": SIZE,
+    # [autonomy] (drivers.settings.AutonomySettings and its nested tables)
+    "AutonomySettings.method": Bound(choices=METHODS),
+    "AutonomySettings.time_limit": _b(0.1, 3600.0, "s"),
+    "AutonomySettings.max_recoveries": _b(0, 100),
+    "AutonomySettings.local_duration": _b(0.05, 3600.0, "s"),
+    "AutonomySettings.blank_after_resume": _b(0.0, 600.0, "s"),
+    "AutonomySettings.clear_margin": _b(-100.0, 100.0, "m"),
+    "StuckRule.window": _b(0.05, 600.0, "s"),
+    "StuckRule.progress_ratio": _b(1e-3, 0.999),
+    "StuckRule.belly_force": _b(1e-3, 1e4, "N"),
+    "StuckRule.saturation_level": _b(1e-3, 1.0),
+    "StuckRule.saturation_fraction": _b(1e-3, 1.0),
+    "StuckRule.max_roll": _b(1e-3, math.pi, "rad"),
+    "PlannerSettings.spans": _b(3, 40, max_items=20),
+    "PlannerSettings.heights": _b(1e-3, 2.0, "m", max_items=20),
+    "PlannerSettings.min_clearance": _b(1e-4, 2.0, "m"),
+    "PlannerSettings.max_candidates": _b(1, 1000),
+    "OperatorSettings.speed": _b(1e-4, 2.0, "m/s"),
+    "OperatorSettings.lookahead": _b(1e-3, 10.0, "m"),
+    "OperatorSettings.clearance": _b(0.0, 1.0, "m"),
+    "OperatorSettings.slope": _b(1e-3, 100.0),
+    "OperatorSettings.plateau": _b(0.0, 10.0, "m"),
+    "OperatorSettings.track": _b(1e-3, 5.0, "m"),
+    "OperatorSettings.max_curvature_fraction": _b(1e-3, 1.0),
+    "OperatorSettings.resolution": _b(1e-4, 1.0, "m"),
+    "OperatorSettings.lane": _b(-10.0, 10.0, "m"),
+    "OperatorSettings.lane_range": _b(0.0, 10.0, "m"),
+}
+
+MAX_PRISMS = 4000
+"""Most step-field prisms (``rows × cols``); each is a MuJoCo geom."""
+MAX_ESTIMATE_S = 1800.0
+"""Longest estimated computing time of one run or preview [s] a loader accepts."""
+PHYSICS_STEP_S = 70e-6
+"""Measured cost of one physics step of the 9-wheel twin (≈ 70 µs flat, 84 µs on a
+step field; 284 µs with 20 wheels: roughly quadratic in the wheels)."""
+CONTROL_STEP_S = 1e-3
+"""Cost of one control period (controller, logging) of a 9-joint deforming part [s]."""
+
+
+def estimate_sim_seconds(
+    n_wheels: int, sim_seconds: float, timestep: float, period: float
+) -> float:
+    """Computing time of a twin run [s]: physics steps plus control periods."""
+    scale = (n_wheels / 9.0) ** 2
+    return (sim_seconds / timestep) * PHYSICS_STEP_S * scale + (
+        sim_seconds / period
+    ) * CONTROL_STEP_S * scale
+
+
+def estimate_preview_seconds(n_c: int, duration: float, period: float) -> float:
+    """Computing time of a kinematic preview [s]: one local-control step per period."""
+    return (duration / period) * CONTROL_STEP_S * (n_c / 9.0) ** 2
+
+
+def check_estimate(what: str, seconds: float, hint: str) -> None:
+    """Refuse a run whose estimate exceeds :data:`MAX_ESTIMATE_S`."""
+    if seconds > MAX_ESTIMATE_S:
+        raise ConfigError(
+            f"{what} would take about {seconds / 60:.0f} min of computing "
+            f"(bound {MAX_ESTIMATE_S / 60:.0f} min): {hint}"
+        )
