@@ -1,22 +1,38 @@
 """Compiled local-control step (optional: ``pip install snakeshape[fast]`` brings numba).
 
-:func:`local_step` is the same maths as the numpy path of
-:meth:`snakeshape.control.local_control.LocalController.step` (Eq. 6-10 with the METHOD §4-5
-conventions: chain kinematics in Σ_base, geometric J, SO(3) error, damped J†, V1/V2/V3
-and their analytic gradients, Eq. 7-9, speed limit) in one compiled function; the
-tests check that both agree to round-off. Without numba, ``AVAILABLE`` is False and
-the numpy path is used. The small SO(3) helpers are repeated here on purpose:
-numba compiles them with the kernel (``so3.py``'s versions use numpy's BLAS-backed
-products, which numba could only compile with SciPy installed).
+The same maths as the numpy path of
+:meth:`snakeshape.control.local_control.LocalController.step`, in compiled stages that
+mirror the numpy modules one to one (each is tested against its counterpart):
+
+=====================  ==============================================================
+stage                  numpy counterpart
+=====================  ==============================================================
+:func:`chain`          :func:`snakeshape.kinematics.deforming.part_state` (FK, Eq. 6)
+:func:`jacobian`       ``PartState.J`` (geometric J, Eq. 6)
+:func:`target_at`      :meth:`snakeshape.control.trajectory.TargetTrajectory.at` (Eq. 12-16)
+:func:`pose_error`     :func:`snakeshape.control.local_control.pose_error` (e, ν_d + K e)
+:func:`damped_pinv`    :func:`snakeshape.control.local_control.damped_pinv` (J†, V2)
+:func:`evaluation`     :func:`snakeshape.control.evaluation.evaluate` (Eq. 18-22, η)
+:func:`control_law`    :func:`snakeshape.control.local_control.control_law` (Eq. 7-9)
+:func:`local_step`     all of the above in order
+=====================  ==============================================================
+
+Inputs are structured arrays built once per controller (:func:`make_params`,
+:func:`make_trajectory`, :func:`make_targets`); every stage returns a NamedTuple.
+Without numba, ``AVAILABLE`` is False and the numpy path is used. The small SO(3)
+helpers are repeated here on purpose: numba compiles them with the kernel
+(``so3.py``'s versions use numpy's BLAS-backed products, which numba could only
+compile with SciPy installed).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from snakeshape.control.trajectory import BREAK_TOL
+from snakeshape.control.trajectory import BREAK_TOL, TargetTrajectory
 
 try:  # pragma: no cover - depends on the install
     from numba import njit
@@ -30,6 +46,156 @@ except ImportError:  # pragma: no cover
             return f
 
         return wrap
+
+
+PARAMS_DTYPE = np.dtype(
+    [
+        ("link_length", "f8"),
+        ("K", "f8", (6,)),
+        ("k_v", "f8"),
+        ("a1", "f8"),
+        ("a2", "f8"),
+        ("a3", "f8"),
+        ("psi_th", "f8"),
+        ("sigma_eps", "f8"),
+        ("damping_max", "f8"),
+        ("speed_limit", "f8"),
+    ]
+)
+"""Constants of one controller: link length, gains, weights, damping, speed limit."""
+
+TRAJECTORY_DTYPE = np.dtype(
+    [
+        ("p0", "f8", (3,)),
+        ("p_mid", "f8", (3,)),
+        ("p_end", "f8", (3,)),
+        ("R0", "f8", (3, 3)),
+        ("phi", "f8", (3,)),
+        ("T", "f8"),
+    ]
+)
+"""The target trajectory recorded at the switch (Eq. 12-16)."""
+
+TARGETS_DTYPE = np.dtype([("index", "i8"), ("point", "f8", (3,))])
+"""Shape target points of V3, one row each: part joint index, point in Σ_base (the
+first row is the middle joint and p_st, whose distance is d_c)."""
+
+
+def make_params(
+    link_length: float,
+    K: np.ndarray,
+    k_v: float,
+    a1: float,
+    a2: float,
+    a3: float,
+    psi_th: float,
+    sigma_eps: float,
+    damping_max: float,
+    speed_limit: float,
+) -> np.ndarray:
+    """A one-element :data:`PARAMS_DTYPE` array."""
+    p = np.zeros(1, PARAMS_DTYPE)
+    p["link_length"], p["K"], p["k_v"] = link_length, K, k_v
+    p["a1"], p["a2"], p["a3"], p["psi_th"] = a1, a2, a3, psi_th
+    p["sigma_eps"], p["damping_max"], p["speed_limit"] = sigma_eps, damping_max, speed_limit
+    return p
+
+
+def make_trajectory(trajectory: TargetTrajectory) -> np.ndarray:
+    """A one-element :data:`TRAJECTORY_DTYPE` array from a ``TargetTrajectory``."""
+    tr = np.zeros(1, TRAJECTORY_DTYPE)
+    for f in ("p0", "p_mid", "p_end", "R0", "phi", "T"):
+        tr[f] = getattr(trajectory, f)
+    return tr
+
+
+def make_targets(indices: list[int], points: list[np.ndarray]) -> np.ndarray:
+    """A :data:`TARGETS_DTYPE` array, one row per shape target point."""
+    out = np.zeros(len(indices), TARGETS_DTYPE)
+    out["index"] = indices
+    out["point"] = np.asarray(points, dtype=float).reshape(len(indices), 3)
+    return out
+
+
+class Chain(NamedTuple):
+    """Kinematics of the part in Σ_base (fields as in ``PartState``)."""
+
+    r: np.ndarray  # (n, 3) joint positions
+    axes: np.ndarray  # (n, 3)
+    frames: np.ndarray  # (n, 3, 3) B after each joint
+    p: np.ndarray  # control point
+    R: np.ndarray  # Σ_end
+
+
+class Target(NamedTuple):
+    """Desired pose and twist (fields as in ``TargetPoint``)."""
+
+    p: np.ndarray
+    R: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+
+
+class PoseError(NamedTuple):
+    e: np.ndarray  # [p_d - p; log(R_d R^T)^∨]
+    nu: np.ndarray  # ν_d + K e
+
+
+class Pinv(NamedTuple):
+    """Damped pseudo-inverse J† = G^T with G = (J J^T + λ² I)^{-1} J."""
+
+    G: np.ndarray  # (6, n)
+    sigma_min: float
+    damping: float  # λ
+    V2: float  # 1/det(J J^T), inf if singular
+    V2_damped: float  # 1/det(J J^T + λ² I)
+
+
+class Evaluation(NamedTuple):
+    """Eq. 18-22 and their gradients (fields as in ``evaluation.Evaluation``)."""
+
+    V: float
+    V1: float
+    V2: float
+    V3: float
+    d_c: float
+    grad: np.ndarray
+    grad_V1: np.ndarray
+    grad_V2: np.ndarray
+    grad_V3: np.ndarray
+
+
+class Law(NamedTuple):
+    """Eq. 7-9 after the speed limit."""
+
+    u: np.ndarray
+    u_ctrl: np.ndarray
+    u_evl: np.ndarray
+    speed_scale: float
+    peak: float  # max |u| before the limit
+
+
+class Step(NamedTuple):
+    """What one compiled step hands back (the fields of ``LocalStep``, flat: each
+    returned array costs a box on the way out, so intermediates stay inside)."""
+
+    u: np.ndarray
+    u_ctrl: np.ndarray
+    u_evl: np.ndarray
+    error: np.ndarray
+    r: np.ndarray
+    axes: np.ndarray
+    frames: np.ndarray
+    J: np.ndarray
+    V: float
+    V1: float
+    V2: float
+    V3: float
+    d_c: float
+    sigma_min: float
+    damping: float
+    speed_scale: float
+    peak: float
 
 
 @njit(cache=True)
@@ -140,6 +306,7 @@ def _exp_so3(phi):
 
 @njit(cache=True)
 def _phase(t, T):
+    """τ = 2t/T snapped onto a breakpoint (as ``trajectory.phase``)."""
     tau = 2.0 * t / T
     k = round(tau)
     if 1 <= k <= 2 and abs(tau - k) < BREAK_TOL:
@@ -148,9 +315,10 @@ def _phase(t, T):
 
 
 @njit(cache=True)
-def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed_limit,
-               t_idx, t_pts, p0, pmid, pend, R0, phi, T, t):  # fmt: skip
+def chain(psi, link_length):
+    """Joint positions, axes and frames of the part (Eq. 6; ``part_state``)."""
     n = psi.size
+    l = link_length
     r = np.zeros((n, 3))
     axes = np.empty((n, 3))
     frames = np.empty((n, 3, 3))
@@ -176,14 +344,29 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
         rx += l * B[0, 0]
         ry += l * B[1, 0]
         rz += l * B[2, 0]
-    p = r[n - 1].copy()
+    return Chain(r, axes, frames, r[n - 1].copy(), frames[n - 1].copy())
+
+
+@njit(cache=True)
+def jacobian(ch):
+    """Geometric Jacobian, column k ``[a_k × (p - r_k); a_k]`` (Eq. 6)."""
+    r, axes, p = ch.r, ch.axes, ch.p
+    n = r.shape[0]
     J = np.empty((6, n))
     for k in range(n):
         v = _cross(axes[k, 0], axes[k, 1], axes[k, 2], p[0] - r[k, 0], p[1] - r[k, 1],
                    p[2] - r[k, 2])  # fmt: skip
         J[0, k], J[1, k], J[2, k] = v
         J[3, k], J[4, k], J[5, k] = axes[k, 0], axes[k, 1], axes[k, 2]
-    # target trajectory (Eq. 12-16 on SO(3))
+    return J
+
+
+@njit(cache=True)
+def target_at(trajectory, t):
+    """Desired pose and twist at time t since the switch (Eq. 12-16 on SO(3))."""
+    tr = trajectory[0]
+    T = tr.T
+    p0, pmid, pend = tr.p0, tr.p_mid, tr.p_end
     tau = _phase(t, T)
     if tau < 1.0:
         pd = p0 + (pmid - p0) * tau
@@ -194,17 +377,30 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
     else:
         pd = pend.copy()
         vd = np.zeros(3)
-    Rd = _mm(R0, _exp_so3(min(0.5 * tau, 1.0) * phi))
-    om = _mv(R0, phi) / T if tau < 2.0 else np.zeros(3)
+    R0 = tr.R0.copy()
+    Rd = _mm(R0, _exp_so3(min(0.5 * tau, 1.0) * tr.phi))
+    om = _mv(R0, tr.phi.copy()) / T if tau < 2.0 else np.zeros(3)
+    return Target(pd, Rd, vd, om)
+
+
+@njit(cache=True)
+def pose_error(ch, target, K):
+    """``e = [p_d - p; log(R_d R^T)^∨]`` and ``ν = [ṗ_d; R_e^T ω_d] + K e``."""
     e = np.empty(6)
-    e[:3] = pd - p
-    Re = _mm(Rd, frames[n - 1].T.copy())
+    e[:3] = target.p - ch.p
+    Re = _mm(target.R, ch.R.T.copy())
     e[3:] = _log_so3(Re)
     nu = np.empty(6)
-    nu[:3] = vd
-    nu[3:] = _mv(Re.T.copy(), om)
-    nu += K * e
-    # damped pseudo-inverse
+    nu[:3] = target.v
+    nu[3:] = _mv(Re.T.copy(), target.omega)
+    for i in range(6):
+        nu[i] += K[i] * e[i]
+    return PoseError(e, nu)
+
+
+@njit(cache=True)
+def damped_pinv(J, sigma_eps, damping_max):
+    """G = (J J^T + λ² I)^{-1} J with λ² = λ_max² (1 - (σ_min/ε)²) below ε."""
     A = _mm(J, J.T.copy())
     w, Q = _eigh_jacobi(A)
     sig = math.sqrt(max(w[0], 0.0))
@@ -212,9 +408,9 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
     if sig < sigma_eps:
         lam2 = damping_max**2 * (1.0 - (sig / sigma_eps) ** 2)
     wd = w + lam2
-    for i in range(6):
-        if wd[i] <= 1e-300:
-            wd[i] = 1e-12
+    if wd[0] <= 1e-300:  # exactly singular and no damping allowed
+        for i in range(6):
+            wd[i] = max(wd[i], 1e-12)
     G = _mm(_mm(Q / wd, Q.T.copy()), J)
     det = 1.0
     detd = 1.0
@@ -222,22 +418,32 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
         det *= w[i]
         detd *= wd[i]
     V2 = 1.0 / det if det > 1e-300 else math.inf
-    # evaluation function and η = ∇V
-    eta = np.zeros(n)
+    return Pinv(G, sig, math.sqrt(lam2), V2, 1.0 / detd)
+
+
+@njit(cache=True)
+def evaluation(psi, ch, J, pinv, params, targets):
+    """V (Eq. 18-22) and η = ∇V (Eq. 10); ∇V2 in O(n) from G (METHOD §5)."""
+    prm = params[0]
+    r, axes = ch.r, ch.axes
+    n = psi.size
+    g1 = np.zeros(n)
     V1 = 0.0
     for k in range(n):
-        ex = abs(psi[k]) - psi_th
+        ex = abs(psi[k]) - prm.psi_th
         if ex > 0.0:
             V1 += ex**3
-            eta[k] += a1 * 3.0 / n * ex * ex * (1.0 if psi[k] > 0 else -1.0)
+            g1[k] = 3.0 / n * ex * ex * (1.0 if psi[k] > 0 else -1.0)
     V1 /= n
+    g3 = np.zeros(n)
     V3 = 0.0
     d_c = 0.0
-    for j in range(t_idx.size):
-        m = t_idx[j]
-        d0 = r[m, 0] - t_pts[j, 0]
-        d1 = r[m, 1] - t_pts[j, 1]
-        d2 = r[m, 2] - t_pts[j, 2]
+    for j in range(targets.size):
+        m = targets[j].index
+        pt = targets[j].point
+        d0 = r[m, 0] - pt[0]
+        d1 = r[m, 1] - pt[1]
+        d2 = r[m, 2] - pt[2]
         dd = d0 * d0 + d1 * d1 + d2 * d2
         V3 += dd
         if j == 0:
@@ -245,10 +451,11 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
         for k in range(m):
             c0, c1, c2 = _cross(axes[k, 0], axes[k, 1], axes[k, 2], r[m, 0] - r[k, 0],
                                 r[m, 1] - r[k, 1], r[m, 2] - r[k, 2])  # fmt: skip
-            eta[k] += a3 * 2.0 * (c0 * d0 + c1 * d1 + c2 * d2)
-    V = a1 * V1 + a3 * V3
+            g3[k] += 2.0 * (c0 * d0 + c1 * d1 + c2 * d2)
+    g2 = np.zeros(n)
+    a1, a2, a3 = prm.a1, prm.a2, prm.a3
     if a2 != 0.0:
-        V += a2 * V2
+        G = pinv.G
         tail = np.zeros(3)
         head = np.zeros(3)
         tr = np.zeros(n)
@@ -265,17 +472,42 @@ def local_step(psi, l, K, k_v, a1, a2, a3, psi_th, sigma_eps, damping_max, speed
             head[0] += h0
             head[1] += h1
             head[2] += h2
-        eta -= 2.0 * a2 / detd * tr
+        g2 = -2.0 * pinv.V2_damped * tr
+    grad = a1 * g1 + a3 * g3
+    V = a1 * V1 + a3 * V3
+    if a2 != 0.0:
+        grad += a2 * g2
+        V += a2 * pinv.V2
+    return Evaluation(V, V1, pinv.V2, V3, d_c, grad, g1, g2, g3)
+
+
+@njit(cache=True)
+def control_law(G, J, nu, eta, k_v, speed_limit):
+    """``u = J†ν + k_v (I - J†J) η`` (Eq. 7-9), scaled to the speed limit."""
     GT = G.T.copy()
     u_ctrl = _mv(GT, nu)
     u_evl = k_v * (eta - _mv(GT, _mv(J, eta)))
     u = u_ctrl + u_evl
     peak = 0.0
-    for k in range(n):
+    for k in range(u.size):
         peak = max(peak, abs(u[k]))
     scale = 1.0
     if peak > speed_limit:
         scale = speed_limit / peak
         u = u * scale
-    out = np.array([V, V1, V2, V3, d_c, sig, math.sqrt(lam2), scale, peak])
-    return u, u_ctrl, u_evl, e, r, axes, frames, J, out
+    return Law(u, u_ctrl, u_evl, scale, peak)
+
+
+@njit(cache=True)
+def local_step(psi, params, trajectory, targets, t):
+    """One local-control step at configuration ``psi`` and time ``t`` since the switch."""
+    prm = params[0]
+    ch = chain(psi, prm.link_length)
+    J = jacobian(ch)
+    err = pose_error(ch, target_at(trajectory, t), prm.K.copy())
+    pv = damped_pinv(J, prm.sigma_eps, prm.damping_max)
+    ev = evaluation(psi, ch, J, pv, params, targets)
+    law = control_law(pv.G, J, err.nu, ev.grad, prm.k_v, prm.speed_limit)
+    return Step(law.u, law.u_ctrl, law.u_evl, err.e, ch.r, ch.axes, ch.frames, J, ev.V, ev.V1,
+                ev.V2, ev.V3, ev.d_c, pv.sigma_min, pv.damping, law.speed_scale,
+                law.peak)  # fmt: skip

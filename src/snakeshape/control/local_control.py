@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from snakeshape.control import kernels as _kernels
 from snakeshape.control.evaluation import EvaluationWeights, evaluate
-from snakeshape.control.trajectory import TargetTrajectory
+from snakeshape.control.trajectory import TargetPoint, TargetTrajectory
 from snakeshape.errors import SnakeshapeError, require_finite, require_positive
 from snakeshape.kinematics.deforming import DeformingPart, PartState, part_state
 from snakeshape.kinematics.so3 import log_so3
@@ -172,21 +172,25 @@ class LocalController:
         if backend == "numba" and not _kernels.AVAILABLE:
             raise SnakeshapeError("backend 'numba' needs numba: pip install 'snakeshape[fast]'")
         self.backend = "numba" if backend != "numpy" and _kernels.AVAILABLE else "numpy"
-        self._t_idx = np.array([part.middle_index] + [k for k, _ in self._extras], dtype=np.int64)
-        self._t_pts = np.array([self._target] + [p for _, p in self._extras], dtype=float)
+        if self.backend == "numba":
+            w = settings.weights
+            self._kparams = _kernels.make_params(
+                part.robot.link_length, self._K, settings.k_v, w.a1, w.a2, w.a3, w.psi_th,
+                settings.sigma_eps, settings.damping_max, self._speed_limit,
+            )  # fmt: skip
+            self._ktrajectory = _kernels.make_trajectory(self.trajectory)
+            self._ktargets = _kernels.make_targets(
+                [part.middle_index] + [k for k, _ in self._extras],
+                [self._target] + [p for _, p in self._extras],
+            )
 
     def _step_compiled(self, psi_c: np.ndarray, t: float) -> LocalStep:
-        s, w, tr = self.settings, self.settings.weights, self.trajectory
-        u, uc, ue, e, r, axes, frames, J, o = _kernels.local_step(
-            psi_c, self.part.robot.link_length, self._K, float(s.k_v), float(w.a1),
-            float(w.a2), float(w.a3), float(w.psi_th), float(s.sigma_eps),
-            float(s.damping_max), float(self._speed_limit), self._t_idx, self._t_pts,
-            tr.p0, tr.p_mid, tr.p_end, tr.R0, tr.phi, float(tr.T), float(t),
-        )  # fmt: skip
-        if not math.isfinite(o[8]):
+        o = _kernels.local_step(psi_c, self._kparams, self._ktrajectory, self._ktargets, t)
+        if not math.isfinite(o.peak):
             raise SnakeshapeError("local control produced a non-finite joint speed")
-        st = PartState(r, axes, frames, r[-1], frames[-1], J)
-        return LocalStep(u, e, st, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], uc, ue)
+        st = PartState(o.r, o.axes, o.frames, o.r[-1], o.frames[-1], o.J)
+        return LocalStep(o.u, o.error, st, o.V, o.V1, o.V2, o.V3, o.d_c, o.sigma_min,
+                         o.damping, o.speed_scale, o.u_ctrl, o.u_evl)  # fmt: skip
 
     def step(self, psi_c: ArrayLike, t: float) -> LocalStep:
         """The joint speeds u at configuration ``psi_c`` and time ``t`` since the switch."""
@@ -197,45 +201,87 @@ class LocalController:
                 raise SnakeshapeError(f"psi_c must have shape ({self.part.n_c},)")
             return self._step_compiled(np.ascontiguousarray(psi_c), float(t))
         st = part_state(self.part, psi_c)
-        tgt = self.trajectory.at(t)
-        e = np.empty(6)
-        e[:3] = tgt.p - st.p
-        R_e = tgt.R @ st.R.T
-        e[3:] = log_so3(R_e)
-        nu = np.empty(6)
-        nu[:3] = tgt.v
-        nu[3:] = R_e.T @ tgt.omega
-        nu += self._K * e
-
-        J = st.J
-        A = J @ J.T
-        w, Q = np.linalg.eigh(A)
-        sig_min = math.sqrt(max(float(w[0]), 0.0))
-        lam2 = 0.0
-        if sig_min < s.sigma_eps:
-            lam2 = s.damping_max**2 * (1.0 - (sig_min / s.sigma_eps) ** 2)
-        wd = w + lam2
-        if wd[0] <= 1e-300:  # exactly singular and no damping allowed
-            wd = np.maximum(wd, 1e-12)
-        A_inv = (Q / wd) @ Q.T
-        G = A_inv @ J  # (6, n_c); J† = G^T
-        det = float(np.prod(w))
-        V2 = 1.0 / det if det > 1e-300 else math.inf
-        pinv = (G, V2, 1.0 / float(np.prod(wd)))
+        e, nu = pose_error(st, self.trajectory.at(t), self._K)
+        pv = damped_pinv(st.J, s.sigma_eps, s.damping_max)
         ev = evaluate(st, psi_c, self.part.middle_index, self._target, s.weights,
-                      extra_targets=self._extras, pinv=pinv)  # fmt: skip
-        eta = ev.grad
-
-        u_ctrl = G.T @ nu
-        u_evl = s.k_v * (eta - G.T @ (J @ eta))
-        u = u_ctrl + u_evl
-        peak = float(np.max(np.abs(u)))
-        scale = 1.0
-        if not math.isfinite(peak):
+                      extra_targets=self._extras,
+                      pinv=(pv.G, pv.V2, pv.V2_damped))  # fmt: skip
+        law = control_law(pv.G, st.J, nu, ev.grad, s.k_v, self._speed_limit)
+        if not math.isfinite(law.peak):
             raise SnakeshapeError("local control produced a non-finite joint speed")
-        if peak > self._speed_limit:
-            scale = self._speed_limit / peak
-            u = u * scale
-        return LocalStep(
-            u, e, st, ev.V, ev.V1, V2, ev.V3, ev.d_c, sig_min, math.sqrt(lam2), scale, u_ctrl, u_evl
-        )
+        return LocalStep(law.u, e, st, ev.V, ev.V1, pv.V2, ev.V3, ev.d_c, pv.sigma_min,
+                         pv.damping, law.speed_scale, law.u_ctrl, law.u_evl)  # fmt: skip
+
+
+class DampedPinv(NamedTuple):
+    """Damped pseudo-inverse J† = G^T, G = (J J^T + λ² I)^{-1} J, and what it yields.
+
+    Attributes:
+        G: (6, n_c).
+        sigma_min: smallest singular value of J.
+        damping: λ.
+        V2: 1/det(J J^T) (Eq. 20), inf if singular.
+        V2_damped: 1/det(J J^T + λ² I).
+    """
+
+    G: np.ndarray
+    sigma_min: float
+    damping: float
+    V2: float
+    V2_damped: float
+
+
+def damped_pinv(J: np.ndarray, sigma_eps: float, damping_max: float) -> DampedPinv:
+    """J† from the eigen-decomposition of J J^T, λ² = λ_max² (1 - (σ_min/ε)²) below ε."""
+    w, Q = np.linalg.eigh(J @ J.T)
+    sig_min = math.sqrt(max(float(w[0]), 0.0))
+    lam2 = 0.0
+    if sig_min < sigma_eps:
+        lam2 = damping_max**2 * (1.0 - (sig_min / sigma_eps) ** 2)
+    wd = w + lam2
+    if wd[0] <= 1e-300:  # exactly singular and no damping allowed
+        wd = np.maximum(wd, 1e-12)
+    G = ((Q / wd) @ Q.T) @ J
+    det = float(np.prod(w))
+    V2 = 1.0 / det if det > 1e-300 else math.inf
+    return DampedPinv(G, sig_min, math.sqrt(lam2), V2, 1.0 / float(np.prod(wd)))
+
+
+def pose_error(
+    state: PartState, target: TargetPoint, K: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``e = [p_d - p; log(R_d R^T)^∨]`` and ``ν = [ṗ_d; R_e^T ω_d] + K e`` (Eq. 7-9)."""
+    e = np.empty(6)
+    e[:3] = target.p - state.p
+    R_e = target.R @ state.R.T
+    e[3:] = log_so3(R_e)
+    nu = np.empty(6)
+    nu[:3] = target.v
+    nu[3:] = R_e.T @ target.omega
+    nu += K * e
+    return e, nu
+
+
+class ControlLaw(NamedTuple):
+    """u after the speed limit, its two parts before it, the factor and max |u| before it."""
+
+    u: np.ndarray
+    u_ctrl: np.ndarray
+    u_evl: np.ndarray
+    speed_scale: float
+    peak: float
+
+
+def control_law(
+    G: np.ndarray, J: np.ndarray, nu: np.ndarray, eta: np.ndarray, k_v: float, speed_limit: float
+) -> ControlLaw:
+    """``u = J†ν + k_v (I - J†J) η`` with J† = G^T (Eq. 7-9), scaled to ``speed_limit``."""
+    u_ctrl = G.T @ nu
+    u_evl = k_v * (eta - G.T @ (J @ eta))
+    u = u_ctrl + u_evl
+    peak = float(np.max(np.abs(u)))
+    scale = 1.0
+    if peak > speed_limit:
+        scale = speed_limit / peak
+        u = u * scale
+    return ControlLaw(u, u_ctrl, u_evl, scale, peak)
