@@ -258,10 +258,6 @@ def read_fields(
         raise ConfigError(
             f"{where or 'document'}: unknown key(s) {shown}; allowed: {sorted(allowed)}"
         )
-    need = {s.name for s in by_key.values() if s.default is _MISSING} | set(required)
-    missing = sorted(k for k in need if k not in table)
-    if missing:
-        raise ConfigError(f"{where or 'document'}: missing key(s) {missing}")
     out: dict[str, Any] = {}
     for key, v in table.items():
         if key in custom:
@@ -269,6 +265,12 @@ def read_fields(
         elif key in by_key:
             s = by_key[key]
             out[key] = read_value(s.type, v, join(where, key), bound_of(owner, key, s.type))
+    need = {s.name for s in by_key.values() if s.default is _MISSING} | set(required)
+    missing = sorted(k for k in need if k not in table)
+    if len(missing) == 1:
+        raise ConfigError(f"{where or 'document'}: missing key {missing[0]!r}")
+    if missing:
+        raise ConfigError(f"{where or 'document'}: missing keys {missing}")
     return out
 
 

@@ -63,7 +63,7 @@ def read_robot(value: Any, where: str = "robot") -> RobotParams:
                 RobotParams, table, where, required=required, extra_keys=("preset",)
             )
         except ConfigError as exc:
-            if "missing key" in str(exc):
+            if ": missing key" in str(exc):
                 raise ConfigError(
                     f"{exc} (or add preset = {DEFAULT_PRESET!r} to take the others from it)"
                 ) from None
