@@ -166,3 +166,26 @@ def test_trajectory_breakpoints_take_the_next_segment(robot):
     np.testing.assert_array_equal(tr.at(end).v, np.zeros(3))
     np.testing.assert_array_equal(tr.at(end).omega, np.zeros(3))
     assert np.any(tr.at(9.999).v != 0.0)  # a real time before T is not snapped
+
+
+def test_damped_pinv_and_control_law(robot):
+    """Undamped, G^T is J's pseudo-inverse and V2 = 1/det(J J^T); u_evl lies in J's null
+    space (Eq. 8-9); at a straight (rank-4) part the damping is λ_max."""
+    from snakeshape.control.local_control import control_law, damped_pinv
+    from snakeshape.kinematics.deforming import part_state
+
+    part = DeformingPart(robot, 3, 7)
+    J = part_state(part, _psi_c()).J
+    pv = damped_pinv(J, 0.02, 0.05)
+    assert pv.damping == 0.0 and pv.sigma_min > 0.02
+    np.testing.assert_allclose(pv.G.T, np.linalg.pinv(J), atol=1e-10)
+    assert pytest.approx(1.0 / np.linalg.det(J @ J.T), rel=1e-9) == pv.V2
+    assert pv.V2_damped == pytest.approx(pv.V2, rel=1e-12)
+    rng = np.random.default_rng(3)
+    nu, eta = rng.standard_normal(6), rng.standard_normal(9)
+    law = control_law(pv.G, J, nu, eta, -4.0, 100.0)
+    np.testing.assert_allclose(J @ law.u_evl, 0.0, atol=1e-10)
+    np.testing.assert_allclose(J @ law.u_ctrl, nu, atol=1e-10)
+    assert law.speed_scale == 1.0 and law.peak == pytest.approx(np.max(np.abs(law.u)))
+    straight = damped_pinv(part_state(part, np.zeros(9)).J, 0.02, 0.05)
+    assert straight.damping == pytest.approx(0.05) and np.all(np.isfinite(straight.G))
