@@ -7,7 +7,7 @@ from snakeshape.errors import ConfigError
 from snakeshape.experiments.scenario import load_scenario
 from snakeshape.kinematics.robot import RobotParams
 
-GOOD = '[[segments]]\nlength = 1.0\n'
+GOOD = "[[segments]]\nlength = 1.0\n"
 
 
 def _write(tmp_path, kind):
@@ -49,9 +49,12 @@ CASES = {
 }
 
 
+LOADERS = [load_toml_file, load_curve_spec, load_preview_spec, RobotParams.load_toml,
+           lambda p: load_scenario(str(p))]  # fmt: skip
+
+
 @pytest.mark.parametrize("kind", CASES)
-@pytest.mark.parametrize("loader", [load_toml_file, load_curve_spec, load_preview_spec,
-                                    RobotParams.load_toml, lambda p: load_scenario(str(p))])  # fmt: skip
+@pytest.mark.parametrize("loader", LOADERS)
 def test_any_file_gives_one_readable_line(tmp_path, kind, loader):
     p = _write(tmp_path, kind)
     with pytest.raises(ConfigError) as e:

@@ -65,6 +65,10 @@ def join(where: str, key: str) -> str:
     return f"{where}.{key}" if where else key
 
 
+def _at(where: str) -> str:
+    return f"{where}: " if where else ""
+
+
 def show(v: Any) -> str:
     """A short one-line repr of a user value."""
     r = repr(v)
@@ -255,9 +259,7 @@ def read_fields(
     if unknown:
         names = sorted(map(str, unknown))
         shown = names if len(names) <= 8 else [*names[:8], "..."]
-        raise ConfigError(
-            f"{where or 'document'}: unknown key(s) {shown}; allowed: {sorted(allowed)}"
-        )
+        raise ConfigError(f"{_at(where)}unknown key(s) {shown}; allowed: {sorted(allowed)}")
     out: dict[str, Any] = {}
     for key, v in table.items():
         if key in custom:
@@ -268,9 +270,9 @@ def read_fields(
     need = {s.name for s in by_key.values() if s.default is _MISSING} | set(required)
     missing = sorted(k for k in need if k not in table)
     if len(missing) == 1:
-        raise ConfigError(f"{where or 'document'}: missing key {missing[0]!r}")
+        raise ConfigError(f"{_at(where)}missing key {missing[0]!r}")
     if missing:
-        raise ConfigError(f"{where or 'document'}: missing keys {missing}")
+        raise ConfigError(f"{_at(where)}missing keys {missing}")
     return out
 
 
@@ -295,9 +297,9 @@ def read_dataclass(
             return dataclasses.replace(base, **kw)  # type: ignore[type-var]
         return cls(**kw)
     except ConfigError as exc:
-        raise ConfigError(f"{where or 'document'}: {exc}") from None
+        raise ConfigError(f"{_at(where)}{exc}") from None
     except (SnakeshapeError, TypeError, ValueError, OverflowError) as exc:
-        raise ConfigError(f"{where or 'document'}: {exc}") from None
+        raise ConfigError(f"{_at(where)}{exc}") from None
 
 
 def read_call(

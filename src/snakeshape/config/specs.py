@@ -176,7 +176,9 @@ def joint_vector_from_spec(value: Any, robot: RobotParams, where: str) -> np.nda
     elif isinstance(value, dict):
         arr = np.zeros(robot.n_joints)
         for k, v in value.items():
-            if not (isinstance(k, str) and k.isdigit() and 1 <= int(k) <= robot.n_joints):
+            if not (
+                isinstance(k, str) and k.isascii() and k.isdigit() and 1 <= int(k) <= robot.n_joints
+            ):
                 raise ConfigError(
                     f"{where}: joint key {show(k)} must be a number in 1..{robot.n_joints}"
                 )
