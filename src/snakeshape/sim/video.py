@@ -144,7 +144,8 @@ class VideoRecorder:
         cmd = [
             exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24",
             "-s", f"{self.width}x{self.height}", "-r", str(fps), "-i", "-", "-an",
-            "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "25", str(path),
+            "-vcodec", "libx264", "-preset", "veryfast", "-pix_fmt", "yuv420p", "-crf", "25",
+            str(path),
         ]  # fmt: skip
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (kept while ffmpeg runs)
         try:
