@@ -197,14 +197,21 @@ CHILD = textwrap.dedent(
     from snakeshape.sim.video import VideoRecorder
     tw = MujocoRobot(preset_robot("t2-snake-3.1"), head_position=(0, 0, 0.051))
     rec = VideoRecorder(tw.model, width=160, height=120, every=1)
+    from snakeshape.signals import terminate_as_interrupt
     rec.open(sys.argv[1])
-    for _ in range(15):
-        tw.advance()
-        rec.capture(tw.data, tw.com())
-    print(os.environ["MUJOCO_GL"], rec._proc.pid, flush=True)
-    if sys.argv[2] == "kill":
-        os.kill(os.getpid(), signal.SIGKILL)
-    rec.close()
+    try:
+        with terminate_as_interrupt():
+            for k in range(100):
+                tw.advance()
+                rec.capture(tw.data, tw.com())
+                if k == 14:
+                    print(os.environ["MUJOCO_GL"], rec._proc.pid, flush=True)
+                    if sys.argv[2] == "kill":
+                        os.kill(os.getpid(), signal.SIGKILL)
+                    if sys.argv[2] in ("kill", "term"):
+                        os.kill(os.getpid(), signal.SIGTERM)
+    finally:
+        rec.close()
     """
 )
 
@@ -223,6 +230,12 @@ def test_renders_without_mujoco_gl_exported(tmp_path):
     r = _child(tmp_path, "close")
     assert r.returncode == 0, r.stderr
     assert r.stdout.split()[0] in ("egl", "osmesa")
+    assert _frames(tmp_path / "v.mp4") == 100
+
+
+def test_sigterm_keeps_the_partial_mp4(tmp_path):
+    r = _child(tmp_path, "term")
+    assert r.returncode == 1 and "Terminated: terminated by SIGTERM" in r.stderr
     assert _frames(tmp_path / "v.mp4") == 15
 
 
