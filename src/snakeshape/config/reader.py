@@ -139,7 +139,7 @@ def describe(tp: Any) -> str:
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         return f"one of {[m.value for m in tp]}"
     if origin is tuple:
-        args = typing.get_args(tp)
+        args = list(typing.get_args(tp))
         if len(args) == 2 and args[1] is Ellipsis:
             return f"a list of {_plural(describe(args[0]))}"
         return f"a list of {len(args)} {_plural(describe(args[0]))}"
@@ -208,7 +208,7 @@ def read_value(tp: Any, v: Any, where: str, bound: Bound | None = None) -> Any:
             raise ConfigError(f"{where} must be one of {values}, got {show(v)}")
         return tp(v)
     if origin is tuple:
-        args = typing.get_args(tp)
+        args = list(typing.get_args(tp))
         if not isinstance(v, list):
             raise ConfigError(f"{where} must be {describe(tp)}, got {show(v)}")
         if len(args) == 2 and args[1] is Ellipsis:
@@ -334,4 +334,6 @@ def keys_doc(owner: type | Callable[..., Any]) -> list[tuple[str, str, str, str]
             d = repr(s.default) if isinstance(s.default, str) else str(s.default).lower()
         b = bound_of(name, s.name, s.type)
         rows.append((s.name, describe(s.type), d, b.describe() if b else ""))
+    if isinstance(owner, type):
+        rows += [(k, "a table", "(table)", "") for k in CUSTOM.get(owner, {})]
     return rows
