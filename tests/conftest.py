@@ -1,5 +1,6 @@
 import pytest
 
+import snakeshape.sim  # noqa: F401  (chooses the GL backend before any test imports MuJoCo)
 from snakeshape.kinematics.robot import preset_robot
 
 

@@ -107,35 +107,33 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return 0
     if args.scenario is None or args.out is None:
         raise SnakeshapeError("run needs SCENARIO and --out DIR (or --list)")
+    from snakeshape.experiments.runner import run_scenario
     from snakeshape.io import prepare_out
     from snakeshape.report.run_report import write_report
-    from snakeshape.sim.runner import run_scenario
 
     scenario = load_scenario(args.scenario)
-    out = prepare_out(args.out)
     if (args.seed is not None or args.method is not None) and scenario.autonomy is None:
         raise SnakeshapeError(f"--seed and --method apply to field scenarios, not {scenario.name}")
-    try:
-        if scenario.autonomy is not None:
-            from snakeshape.drivers.field import autonomy_from_table, field_scenario, run_field
+    if args.seed is not None:
+        from snakeshape.experiments.seeding import field_scenario
 
-            if args.seed is not None:
-                scenario = field_scenario(scenario, args.seed)
-            method = "shape-shift" if args.no_recovery else args.method
-            settings = autonomy_from_table(scenario.autonomy, method)
-            result = run_field(scenario, settings, out, video=not args.no_video,
-                               progress=not args.quiet)  # fmt: skip
-        else:
-            result = run_scenario(
-                scenario, out, video=not args.no_video, progress=not args.quiet,
-                recovery=not args.no_recovery,
-            )  # fmt: skip
+        scenario = field_scenario(scenario, args.seed)
+    if args.method is not None:
+        from snakeshape.drivers.settings import check_method
+
+        check_method(args.method)
+    out = prepare_out(args.out)
+    try:
+        result = run_scenario(
+            scenario, out, video=not args.no_video, progress=not args.quiet,
+            recovery=not args.no_recovery, method=args.method,
+        )  # fmt: skip
     except (SimulationError, KeyboardInterrupt):
         print(f"snakeshape run: the log so far is in {out}/log.csv, {out}/metrics.json",
               file=sys.stderr)  # fmt: skip
         raise
     files = write_report(result, scenario, out)
-    m = result.metrics
+    m = result.metrics.to_json()
     if m.get("video_error"):
         print(f"snakeshape run: no video: {m['video_error']}", file=sys.stderr)
     for ph in m.get("phases", []):
@@ -143,7 +141,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"  {ph['name']:<24s} {ph['mode']:<12s} progress {ph['progress_m']:.3f} m{ratio}")
     for ev in m.get("events", []):
         print(f"  t = {ev['t']:6.2f} s  {ev['what']}")
-    if "outcome" in m:
+    if m["kind"] == "field":
         print(
             f"  outcome: {m['outcome']}"
             + (f" ({m['failure_cause']})" if m["failure_cause"] else "")

@@ -1,8 +1,11 @@
-"""The robot interface the controller loop talks to (the digital twin or hardware).
+"""The robot interface the control loop talks to (the digital twin or hardware).
 
-A driver implements :class:`RobotInterface`; the loop in
-:mod:`snakeshape.sim.runner` sees only this protocol, never MuJoCo, so the same
-loop drives a real robot whose driver reads its servos and sensors.
+A robot implements :class:`RobotInterface` (``read``/``send``/``advance`` and its
+control period); the loop in :mod:`snakeshape.loop` and every driver see only this
+protocol, never MuJoCo, so the same loop drives a real robot whose implementation
+reads its servos and sensors. What only a simulator knows (centre of mass, body
+points, obstacle forces) is the separate, optional :class:`GroundTruth` protocol:
+observers and reports use it when the robot provides it and skip it otherwise.
 """
 
 from __future__ import annotations
@@ -27,6 +30,10 @@ class Reading(NamedTuple):
         belly_forces: (2n,) normal force on the underside of each link [N].
         imu_acc: head accelerometer (3,) [m/s²]; imu_gyro: (3,) [rad/s];
         imu_quat: head orientation (w, x, y, z).
+        head_position: the head's position estimate in the world (3,) [m], from
+            the robot's localisation (odometry, motion capture; in the twin: the
+            head link's position), or None where the robot has none. Field
+            drivers need it; scripted drivers do not.
     """
 
     time: float
@@ -39,6 +46,7 @@ class Reading(NamedTuple):
     imu_acc: np.ndarray
     imu_gyro: np.ndarray
     imu_quat: np.ndarray
+    head_position: np.ndarray | None = None
 
 
 @runtime_checkable
@@ -58,6 +66,32 @@ class RobotInterface(Protocol):
 
     def advance(self) -> None:
         """Let one control period pass (the twin steps physics; hardware waits)."""
+        ...
+
+
+@runtime_checkable
+class GroundTruth(Protocol):
+    """What only a simulator knows: for observers and reports, never for control."""
+
+    @property
+    def weight(self) -> float:
+        """Total weight of the robot [N]."""
+        ...
+
+    def com(self) -> np.ndarray:
+        """Whole-robot centre of mass in the world (3,) [m]."""
+        ...
+
+    def joint_points(self) -> np.ndarray:
+        """World positions of the head point, the joints and the tail point (2n+1, 3)."""
+        ...
+
+    def obstacle_force(self) -> float:
+        """Total normal force between the robot and the terrain's boxes [N]."""
+        ...
+
+    def roll_angles(self) -> np.ndarray:
+        """Roll of each link about its own x axis (2n,) [rad]."""
         ...
 
 

@@ -3,10 +3,9 @@ import json
 import pytest
 
 from snakeshape.cli import main
-from snakeshape.errors import ConfigError, SimulationError
+from snakeshape.errors import ConfigError
+from snakeshape.experiments.runner import run_scenario
 from snakeshape.experiments.scenario import builtin_scenarios, load_scenario
-from snakeshape.sim import runner as runner_mod
-from snakeshape.sim.runner import run_scenario
 
 
 def test_builtin_scenarios_load():
@@ -15,46 +14,6 @@ def test_builtin_scenarios_load():
     for n in names:
         sc = load_scenario(n)
         assert sc.phases or sc.autonomy is not None
-
-
-def test_stuck_initial_recovers():
-    """Exp. 4.1 end to end: stuck under shape shift, lifted by local control, moves on."""
-    m = run_scenario(load_scenario("stuck-initial"), None, video=False).metrics
-    push, recover, resume = m["phases"]
-    assert recover["mode"] == "local"
-    assert push["progress_m"] < 0.2 * push["commanded_m"]
-    assert m["belly_contact_force_before_N"] > 30.0  # the box carries most of the weight
-    assert m["belly_contact_force_after_N"] < 1.0  # lifted off
-    assert m["d_c_final_m"] < m["d_c_initial_m"]
-    assert m["max_joint_ratio"] < 1.0
-    assert resume["progress_m"] >= 0.8 * resume["commanded_m"]
-    assert m["tail_cleared_obstacle"] and m["recovered"]
-
-
-def test_stuck_initial_without_recovery_stays_stuck():
-    m = run_scenario(load_scenario("stuck-initial"), None, video=False, recovery=False).metrics
-    assert not m["recovered"]
-    for ph in m["phases"]:
-        assert ph["progress_m"] < 0.2 * ph["commanded_m"]
-
-
-def test_failed_run_keeps_its_log(tmp_path, monkeypatch):
-    calls = {"n": 0}
-    real = runner_mod.MujocoRobot.advance
-
-    def flaky(self):
-        calls["n"] += 1
-        if calls["n"] > 60:
-            raise SimulationError("simulation diverged (test)")
-        real(self)
-
-    monkeypatch.setattr(runner_mod.MujocoRobot, "advance", flaky)
-    with pytest.raises(SimulationError):
-        run_scenario(load_scenario("flat"), tmp_path, video=False)
-    rows = (tmp_path / "log.csv").read_text().splitlines()
-    assert len(rows) > 40  # header + the periods run before the failure
-    m = json.loads((tmp_path / "metrics.json").read_text())
-    assert "diverged" in m["error"]
 
 
 def test_run_cli_errors(tmp_path, capsys):
@@ -100,19 +59,17 @@ def test_scenario_errors(tmp_path):
 
 
 def test_single_step_is_climbed():
-    from snakeshape.drivers.field import autonomy_from_table, run_field
-
     sc = load_scenario("step")
-    r = run_field(sc, autonomy_from_table(sc.autonomy))
-    assert r.metrics["crossed"]
-    tail = r.log["points"][-1][-1]
+    r = run_scenario(sc, video=False)
+    assert r.metrics.outcome == "crossed"
+    tail = r.log.body_points(r.log.n - 1)[-1]
     assert tail[0] > 0.3 and tail[2] > 0.09  # the tail wheel's axle is on the top
 
 
 def test_shipped_variant_scenarios_load():
     from pathlib import Path
 
-    from snakeshape.drivers.field import autonomy_from_table
+    from snakeshape.experiments.runner import autonomy_for
 
     root = Path(__file__).resolve().parents[2] / "examples" / "scenarios"
     files = sorted(root.glob("*.toml"))
@@ -120,4 +77,4 @@ def test_shipped_variant_scenarios_load():
     for f in files:
         sc = load_scenario(str(f))
         assert sc.autonomy is not None
-        autonomy_from_table(sc.autonomy)
+        autonomy_for(sc, None)

@@ -24,9 +24,9 @@ Exp. 4.1 (four wheel intervals, the stuck interval second) and p_st = (0.25, 0, 
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
 
 import numpy as np
 
@@ -62,16 +62,39 @@ class PlannerSettings:
             raise SnakeshapeError(f"max_candidates must be ≥ 1, got {self.max_candidates}")
 
 
-class RecoveryPlan(NamedTuple):
+class Verdict(enum.StrEnum):
+    """What the preview said of a candidate plan."""
+
+    OK = "ok"  # no flag, lifts every stuck point by at least min_clearance
+    FLAGGED = "preview flags"  # the preview raised a flag (see RecoveryPlan.flags)
+    LOW_LIFT = "lift below min_clearance"  # flag-free, but a stuck point rises too little
+    FIXED = "paper setting"  # the paper's fixed setting, not previewed
+
+
+@dataclass(frozen=True)
+class RecoveryPlan:
     """A deforming part and settings, with what the preview said of them."""
 
     part: DeformingPart
     settings: LocalSettings
-    passed: bool
+    verdict: Verdict
     clearance: float  # smallest lift of a stuck point in the preview [m]
     joint_ratio: float
-    reason: str
+    flags: tuple[str, ...]
     key: tuple[int, int, float]
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict in (Verdict.OK, Verdict.FIXED)
+
+    @property
+    def reason(self) -> str:
+        """Human-readable verdict (for reports; code branches on :attr:`verdict`)."""
+        if self.verdict == Verdict.FLAGGED:
+            return "preview flags: " + ", ".join(self.flags)
+        if self.verdict == Verdict.LOW_LIFT:
+            return f"lift {self.clearance:.3f} m below min_clearance at the stuck point"
+        return self.verdict.value
 
     def describe(self) -> str:
         tp = self.settings.target_point
@@ -130,13 +153,15 @@ def evaluate_plan(
     flags = [k for k, v in m["flags"].items() if v]
     joints = [stuck_joint(p) for p in points if part.first_joint < stuck_joint(p) < part.last_joint]
     lift = _lift(robot, part, res.psi[0], res.psi[-1], joints) if joints else 0.0
-    reason = "ok"
+    verdict = Verdict.OK
     if flags:
-        reason = "preview flags: " + ", ".join(flags)
+        verdict = Verdict.FLAGGED
     elif lift < min_clearance:
-        reason = f"lift {lift:.3f} m < {min_clearance} m at the stuck point"
+        verdict = Verdict.LOW_LIFT
     key = (part.front_wheel, part.rear_wheel, round(settings.target_point[2], 3))
-    return RecoveryPlan(part, settings, reason == "ok", lift, m["max_joint_ratio"], reason, key)
+    return RecoveryPlan(
+        part, settings, verdict, lift, float(m["max_joint_ratio"]), tuple(flags), key
+    )
 
 
 def plan_recovery(
@@ -224,5 +249,4 @@ def paper_plan(
         return None
     ls = replace(base or LocalSettings(), target_point=(0.25, 0.0, 0.25), extra_targets=())
     part = DeformingPart(robot, a, b)
-    return RecoveryPlan(part, ls, True, float("nan"), float("nan"), "paper setting",
-                        (a, b, 0.25))  # fmt: skip
+    return RecoveryPlan(part, ls, Verdict.FIXED, float("nan"), float("nan"), (), (a, b, 0.25))

@@ -1,281 +1,253 @@
-"""Autonomous crossing of a random step field with stuck detection and recovery.
+"""The field supervisor: drive across a step field, detect stuck states, recover.
 
 Beyond the paper (its Sect. 5): the :class:`~snakeshape.drivers.operator.TerrainOperator`
 drives the head under shape shift control; a
-:class:`~snakeshape.autonomy.stuck.StuckDetector` watches the robot's signals; when it
-reports a stuck state the supervisor picks a recovery by one of three methods and
-runs local body shape control, then resumes shape shift on the Eq. 17 curve:
+:class:`~snakeshape.autonomy.stuck.StuckDetector` watches the robot's own signals;
+when it reports a stuck state the supervisor picks a recovery by one of three
+methods, runs local body shape control, then resumes shape shift on the Eq. 17
+curve:
 
 * ``shape-shift``: no recovery (the operator keeps driving);
 * ``paper``: the paper's fixed setting placed at the strongest stuck point
-  (:func:`~snakeshape.autonomy.planner.paper_plan`), repeated on every stuck event;
-* ``auto``: :func:`~snakeshape.autonomy.planner.plan_recovery` on all stuck points at once
-  (one arch over two points when one part can cover both, else the strongest point
-  first and the next on the next event), checked by the kinematic preview; a plan
-  that did not free the robot is not tried again at the same place. If no
-  candidate lifts the stuck point by the planner's ``min_clearance`` (a point next
-  to a part's end cannot rise much) the flag-free candidate with the best lift is
-  taken.
+  (:func:`~snakeshape.autonomy.planner.paper_plan`), on every stuck event;
+* ``auto``: :func:`~snakeshape.autonomy.planner.plan_recovery` on all stuck points
+  at once, checked by the kinematic preview; a plan that did not free the robot is
+  not tried again at the same place; where no candidate lifts the stuck point by
+  ``min_clearance`` (next to a part's end) the flag-free candidate with the best
+  lift is taken.
 
-When no plan exists (a stuck point under the head or the tail link, which no
-deforming part can contain, or every candidate fails its preview) the operator
-keeps driving and the detector looks again after one window.
-
-A run ends when the tail passes the far edge of the field (crossed), at the time
-limit, when the robot tips over, or after ``max_recoveries``. A failed run is
-classified by cause (the paper's Fig. 12 cases and the others seen here).
+The supervisor is an explicit state machine (:class:`State`), one
+:meth:`FieldSupervisor.decide` per period, and uses only the robot's readings:
+joint angles, belly forces, motor torques, the head IMU and the head's position
+estimate. Whether the tail has passed the field is estimated from the head pose
+and the joint angles (forward kinematics), as a real robot would.
 """
 
 from __future__ import annotations
 
-import time
+import enum
 from dataclasses import dataclass, replace
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from snakeshape.autonomy.planner import PlannerSettings, RecoveryPlan, paper_plan, plan_recovery
-from snakeshape.autonomy.stuck import StuckDetector, StuckReport, StuckRule
-from snakeshape.config.specs import check_keys, local_settings_from_table
-from snakeshape.control.controller import Mode, SnakeController
-from snakeshape.drivers.operator import OperatorSettings, TerrainOperator
-from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method  # noqa: F401
-from snakeshape.errors import SimulationError, SnakeshapeError
-from snakeshape.experiments.scenario import GENERATORS, Scenario
-from snakeshape.io import write_json
-from snakeshape.sim.runner import Progress, RunResult, _record, finish_video, start_run
+from snakeshape.autonomy.planner import RecoveryPlan, Verdict, paper_plan, plan_recovery
+from snakeshape.autonomy.stuck import StuckDetector, StuckReport
+from snakeshape.autonomy.travel import HeadTravel
+from snakeshape.control.controller import SnakeController
+from snakeshape.drivers.operator import TerrainOperator
+from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
+from snakeshape.errors import SnakeshapeError
+from snakeshape.interface import Reading
+from snakeshape.kinematics.robot import RobotParams, forward_kinematics
+from snakeshape.kinematics.so3 import matrix_from_quat
+from snakeshape.loop import HOLD, HeadCommand
+from snakeshape.results import Cause, Event, EventKind, Outcome
+from snakeshape.sim.terrain import Terrain
+
+__all__ = [
+    "METHODS",
+    "AutonomySettings",
+    "Episode",
+    "FieldSupervisor",
+    "State",
+    "check_method",
+    "classify_failure",
+    "field_goal_x",
+]
 
 
-@dataclass
-class _Episode:
+class State(enum.StrEnum):
+    """The supervisor's state."""
+
+    DRIVE = "drive"  # shape shift, operator steering, detector watching
+    RECOVER = "recover"  # local body shape control of the planned part
+    DONE = "done"  # the run has an outcome
+
+
+@dataclass(frozen=True)
+class Episode:
+    """A stuck event: the detector's report and the plan executed (None: none)."""
+
     report: StuckReport
     plan: RecoveryPlan | None
-    start: float
+    t: float
 
 
-def _choose(
-    method: str,
-    sc: Scenario,
-    psi: np.ndarray,
-    report: StuckReport,
-    settings: AutonomySettings,
-    tried: set,
-    up: np.ndarray,
-) -> RecoveryPlan | None:
-    robot = sc.robot
-    if not report.points:
-        return None
-    if method == "paper":
-        return paper_plan(robot, report.points[0], settings.planner.base)
-    pl = settings.planner
-    plans = plan_recovery(robot, psi, report.points, pl, exclude=tried, up=up)
-    if not plans and len(report.points) > 1:  # no single arch covers both: strongest first
-        plans = plan_recovery(robot, psi, report.points[:1], pl, exclude=tried, up=up)
-    passing = [p for p in plans if p.passed]
-    if passing:
-        return passing[0]
-    # next to a part's end a stuck point cannot rise much: take the best lift among the
-    # candidates whose only fault is a lift below the threshold
-    low = [p for p in plans if p.reason.startswith("lift") and p.clearance > 0.015]
-    return max(low, key=lambda p: p.clearance) if low else None
+def field_goal_x(terrain: Terrain, margin: float) -> float:
+    """The x the tail must pass: the far edge of the terrain's boxes plus ``margin``."""
+    return max((b.x + b.length / 2 for b in terrain.boxes), default=0.0) + margin
 
 
-def run_field(
-    scenario: Scenario,
-    settings: AutonomySettings,
-    out: Path | None = None,
-    video: bool = False,
-    progress: bool = False,
-) -> RunResult:
-    """Cross ``scenario``'s terrain under ``settings``; returns metrics, log and events."""
-    sc = scenario
-    robot = sc.robot
-    twin, recorder, video_error, csvlog, log = start_run(sc, out, video)
-    op = TerrainOperator(robot, sc.terrain, settings.operator)
-    det = StuckDetector(settings.rule, sc.period)
-    ctl = SnakeController.from_joint_angles(robot, sc.initial_joint_angles, sc.period)
-    far_edge = max((b.x + b.length / 2 for b in sc.terrain.boxes), default=0.0)
-    goal_x = far_edge + settings.clear_margin
-    events: list[tuple[float, str]] = []
-    episodes: list[_Episode] = []
-    spans: list[tuple[str, str, float, float]] = []
-    tried: set = set()
-    wall0 = time.perf_counter()
-    steps = int(round(settings.time_limit / sc.period))
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=steps, desc=f"{sc.name} [{settings.method}]", unit="step", leave=False)
-    mode_start, mode_name = 0.0, ("drive", "shape_shift")
-    blank_until = 0.0
-    outcome: str = "time limit"
-    cause: str | None = "time limit"
-    error = None
-    local_end = 0.0
-    try:
-        twin.settle(sc.settle)
-        travel = Progress(twin)
-        head = travel.head
-        reading = twin.read()
-        mode_start = twin.data.time
-        for _ in range(steps):
-            t = twin.data.time
-            if ctl.mode == Mode.LOCAL and t >= local_end - 1e-9:
-                ctl.resume_shape_shift()
-                det.reset()
-                blank_until = t + settings.blank_after_resume
-                spans.append((mode_name[0], mode_name[1], mode_start, t))
-                mode_start, mode_name = t, ("drive", "shape_shift")
-            v = 0.0
-            if ctl.mode == Mode.SHAPE_SHIFT:
-                v, ky, kp = op.command(head, twin.head_rotation())
-                cmd = ctl.step(reading.joint_angles, v, ky, kp)
-            else:
-                cmd = ctl.step(reading.joint_angles)
-            twin.send(cmd.joint_targets, cmd.wheel_speeds)
-            twin.advance()
-            reading = twin.read()
-            head = _record(log, csvlog, twin, reading, cmd, len(episodes), travel, v)[0]
-            if recorder is not None:
-                recorder.capture(twin.data, twin.com())
-            if bar is not None:
-                bar.update(1)
-            t = twin.data.time
-            if log.rows["tail_x"][-1] > goal_x:
-                outcome, cause = "crossed", None
-                break
-            if ctl.mode != Mode.SHAPE_SHIFT or t < blank_until:
-                continue
-            rep = det.update(travel.commanded_m, travel.head_m, reading)
-            if rep is None:
-                continue
-            if rep.tipped_over:
-                outcome, cause = "failed", "tipped over"
-                events.append((t, "tipped over"))
-                break
-            where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points) or "?"
-            events.append((t, f"stuck {where}"))
-            prev = episodes[-1] if episodes else None
-            plan = None
-            if settings.method != "shape-shift":
-                if sum(e.plan is not None for e in episodes) >= settings.max_recoveries:
-                    outcome, cause = "failed", _cause(rep, prev, "recoveries exhausted")
-                    episodes.append(_Episode(rep, None, t))
-                    break
-                if prev is not None and prev.plan is not None and settings.method == "auto":
-                    tried.add(prev.plan.key)  # it did not free the robot here
-                up = twin.head_rotation()[2]  # world up in the head frame: the head IMU
-                plan = _choose(settings.method, sc, ctl.psi_cmd, rep, settings, tried, up)
-                if plan is None:  # nothing passes: keep driving and look again later
-                    events.append((t, "no feasible plan"))
-            episodes.append(_Episode(rep, plan, t))
-            det.reset()
-            if plan is None:  # shape shift only: keep pushing
-                blank_until = t + settings.rule.window
-                continue
-            ctl.start_local(plan.part, replace(plan.settings, switch_back_after=None))
-            local_end = t + settings.local_duration
-            events.append((t, f"recover {plan.part.front_wheel}-{plan.part.rear_wheel}"))
-            spans.append((mode_name[0], mode_name[1], mode_start, t))
-            mode_start, mode_name = t, (f"recover {len(episodes)}", "local")
-        else:
-            if episodes:
-                cause = _cause(episodes[-1].report, episodes[-2] if len(episodes) > 1 else None,
-                               "stuck at the time limit")  # fmt: skip
-            outcome = "failed"
-    except SimulationError as exc:
-        outcome, cause, error = "failed", "simulation error", str(exc)
-        raise
-    finally:
-        spans.append((mode_name[0], mode_name[1], mode_start, float(twin.data.time)))
-        if bar is not None:
-            bar.close()
-        if csvlog is not None:
-            csvlog.close()
-        arrays = log.arrays()
-        metrics = _metrics(sc, settings, arrays, episodes, outcome, cause, goal_x, twin)
-        metrics.update(wall_seconds=time.perf_counter() - wall0, sim_seconds=float(twin.data.time),
-                       error=error, events=[{"t": te, "what": w} for te, w in events])  # fmt: skip
-        video_path, video_error = finish_video(recorder, out, None, video_error)
-        metrics["video"] = video_path.name if video_path else None
-        metrics["video_error"] = video_error
-        if out is not None:
-            write_json(out / "metrics.json", metrics)
-    return RunResult(metrics, arrays, spans, video_path, events)
-
-
-def _cause(rep: StuckReport, prev: _Episode | None, default: str) -> str:
-    """Classify a failed recovery (paper Fig. 12 and more)."""
+def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> Cause:
+    """Why a stuck state was not recovered (paper Fig. 12 and more)."""
     if rep.multiple:
-        return "two stuck points"
-    if prev is not None and prev.plan is not None and rep.points:
-        behind = all(p.front_wheel >= prev.plan.part.rear_wheel for p in rep.points)
-        if behind:
-            return "new stuck point in the trailing part"
+        return Cause.TWO_STUCK_POINTS
+    behind = (
+        prev is not None and prev.plan is not None and rep.points
+        and all(p.front_wheel >= prev.plan.part.rear_wheel for p in rep.points)
+    )  # fmt: skip
+    if behind:
+        return Cause.NEW_STUCK_TRAILING
     return default
 
 
-def _metrics(sc, settings, log, episodes, outcome, cause, goal_x, twin) -> dict[str, Any]:
-    m: dict[str, Any] = {
-        "scenario": sc.name, "method": settings.method, "outcome": outcome,
-        "crossed": outcome == "crossed", "failure_cause": cause, "goal_x_m": goal_x,
-        "stuck_events": len(episodes),
-        "recoveries": sum(1 for e in episodes if e.plan is not None),
-        "episodes": [
-            {"t": e.start, "points": [[p.front_wheel, p.rear_wheel] for p in e.report.points],
-             "progress_ratio": e.report.progress_ratio,
-             "plan": e.plan.describe() if e.plan is not None else None}
-            for e in episodes
-        ],
-    }  # fmt: skip
-    if "t" in log and log["t"].size:
-        m["time_s"] = float(log["t"][-1])
-        m["head_distance_m"] = float(log["distance"][-1])
-        m["tail_x_final_m"] = float(log["tail_x"][-1])
-        m["max_joint_ratio"] = float(np.max(np.abs(log["psi_cmd"]) / sc.robot.joint_limits))
-        m["roll_max_deg"] = float(np.degrees(np.max(np.abs(twin.roll_angles()))))
-        local = log["mode"] == Mode.LOCAL.value
-        m["d_c_final_m"] = float(log["d_c"][local][-1]) if local.any() else None
-        m["v2_max"] = float(np.nanmax(log["V2"][local])) if local.any() else None
-    m["recovered"] = m["crossed"]
-    return m
+def tail_estimate(robot: RobotParams, reading: Reading) -> np.ndarray:
+    """World position of the tail point from the head pose and the joint angles."""
+    if reading.head_position is None:
+        raise SnakeshapeError("the field supervisor needs the head's position estimate")
+    psi = np.clip(reading.joint_angles, -robot.joint_limits, robot.joint_limits)
+    pose = forward_kinematics(robot, psi, reading.head_position, matrix_from_quat(reading.imu_quat))
+    return pose.points[-1]
 
 
-def field_scenario(base: Scenario, seed: int) -> Scenario:
-    """``base`` with its step field regenerated for ``seed``."""
-    kind = next((k for k in GENERATORS if base.terrain.kind.startswith(k)), None)
-    if kind is None:
-        raise SnakeshapeError(f"scenario {base.name} has no seeded terrain to reseed")
-    kw = {**base.terrain_params, "seed": int(seed)}
-    terrain = GENERATORS[kind](**kw)
-    sc = replace(base, terrain=terrain, name=f"{base.name.split('@')[0]}@{seed}")
-    if kind == "belly-random":  # the straight robot rests on its obstacles
-        top = max(b.height for b in terrain.boxes) + sc.sim.link_height / 2 + 0.002
-        sc = replace(sc, head_position=(sc.head_position[0], sc.head_position[1], top))
-    return sc
+class FieldSupervisor:
+    """Drives a field run: a :class:`~snakeshape.loop.Driver` for :func:`~snakeshape.loop.run_loop`.
 
+    Args:
+        robot: robot parameters.
+        terrain: the known terrain map (for the operator and the goal).
+        settings: the ``[autonomy]`` settings (method, limits, rule, planner, operator).
+        period: control period [s].
+    """
 
-def autonomy_from_table(
-    table: dict[str, Any] | None, method: str | None = None
-) -> AutonomySettings:
-    """Parse ``[autonomy]`` (with optional ``[autonomy.rule]``, ``.planner``, ``.operator``)."""
-    t = dict(table or {})
-    check_keys(t, {"method", "time_limit", "max_recoveries", "local_duration",
-                   "blank_after_resume", "clear_margin", "rule", "planner", "operator"},
-               "[autonomy]")  # fmt: skip
-    try:
-        rule = StuckRule(**t.pop("rule", {}))
-        op = OperatorSettings(**t.pop("operator", {}))
-        pl = dict(t.pop("planner", {}))
-        base = local_settings_from_table(pl.pop("local", {}), "autonomy.planner.local")
-        for k in ("spans", "heights"):
-            if k in pl:
-                pl[k] = tuple(pl[k])
-        planner = PlannerSettings(base=base, **pl)
-        if method is not None:
-            t["method"] = method
-        return AutonomySettings(rule=rule, planner=planner, operator=op, **t)
-    except TypeError as exc:
-        raise SnakeshapeError(f"[autonomy]: {exc}") from None
+    def __init__(
+        self, robot: RobotParams, terrain: Terrain, settings: AutonomySettings, period: float
+    ):
+        check_method(settings.method)
+        self.robot = robot
+        self.settings = settings
+        self.period = float(period)
+        self.operator = TerrainOperator(robot, terrain, settings.operator)
+        self.detector = StuckDetector(settings.rule, period)
+        self.goal_x = field_goal_x(terrain, settings.clear_margin)
+        self.max_steps = int(round(settings.time_limit / period))
+        self._local_steps = max(1, int(round(settings.local_duration / period)))
+        self._blank_resume = int(round(settings.blank_after_resume / period))
+        self._blank_window = int(round(settings.rule.window / period))
+        self.travel = HeadTravel()
+        self.state = State.DRIVE
+        self.outcome: Outcome | None = None
+        self.cause: Cause | None = None
+        self.events: list[Event] = []
+        self.episodes: list[Episode] = []
+        self.tried: set[tuple[int, int, float]] = set()
+        self._blank_until = 0
+        self._local_end = 0
+        self._v = 0.0
+
+    # ----------------------------------------------------------------- driver
+    @property
+    def label(self) -> str:
+        if self.state == State.RECOVER:
+            return f"recover {self.recoveries}"
+        return self.state.value
+
+    @property
+    def recoveries(self) -> int:
+        return sum(1 for e in self.episodes if e.plan is not None)
+
+    def start(self, reading: Reading, controller: SnakeController) -> None:
+        self.travel.start(reading)
+
+    def decide(
+        self, k: int, t: float, reading: Reading, controller: SnakeController
+    ) -> HeadCommand | None:
+        """One period: judge the last reading, maybe switch mode, command the head."""
+        if self.state == State.DONE:
+            return None
+        self.travel.update(reading, self._v * self.period)
+        self._v = 0.0
+        if tail_estimate(self.robot, reading)[0] > self.goal_x:
+            self.events.append(Event(t, EventKind.CROSSED))
+            self._finish(Outcome.CROSSED, None)
+            return None
+        if k >= self.max_steps:
+            self._finish(Outcome.FAILED, self._time_limit_cause())
+            return None
+        if self.state == State.RECOVER:
+            if k < self._local_end:
+                return HOLD
+            controller.resume_shape_shift()
+            self.detector.reset()
+            self.events.append(Event(t, EventKind.RESUME))
+            self.state = State.DRIVE
+            self._blank_until = k + self._blank_resume
+        if k >= self._blank_until:
+            rep = self.detector.update(self.travel.commanded, self.travel.distance, reading)
+            if rep is not None:
+                self._on_stuck(k, t, rep, reading, controller)
+                if self.state != State.DRIVE:
+                    return None if self.state == State.DONE else HOLD
+        assert reading.head_position is not None  # checked by tail_estimate
+        head = self.operator.command(reading.head_position, matrix_from_quat(reading.imu_quat))
+        self._v = head.v_c
+        return head
+
+    # ---------------------------------------------------------------- helpers
+    def _finish(self, outcome: Outcome, cause: Cause | None) -> None:
+        self.state = State.DONE
+        self.outcome, self.cause = outcome, cause
+
+    def _time_limit_cause(self) -> Cause:
+        if not self.episodes:
+            return Cause.TIME_LIMIT
+        prev = self.episodes[-2] if len(self.episodes) > 1 else None
+        return classify_failure(self.episodes[-1].report, prev, Cause.TIME_LIMIT)
+
+    def _on_stuck(
+        self, k: int, t: float, rep: StuckReport, reading: Reading, ctl: SnakeController
+    ) -> None:
+        """Handle a detector report: end the run, start a recovery, or keep driving."""
+        s = self.settings
+        if rep.tipped_over:
+            self.events.append(Event(t, EventKind.TIPPED))
+            self._finish(Outcome.FAILED, Cause.TIPPED_OVER)
+            return
+        where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points) or "?"
+        self.events.append(Event(t, EventKind.STUCK, where))
+        prev = self.episodes[-1] if self.episodes else None
+        plan = None
+        if s.method != "shape-shift":
+            if self.recoveries >= s.max_recoveries:
+                self.episodes.append(Episode(rep, None, t))
+                self._finish(
+                    Outcome.FAILED, classify_failure(rep, prev, Cause.RECOVERIES_EXHAUSTED)
+                )
+                return
+            if prev is not None and prev.plan is not None and s.method == "auto":
+                self.tried.add(prev.plan.key)  # it did not free the robot here
+            up = matrix_from_quat(reading.imu_quat)[2]  # world up in the head frame
+            plan = self.choose_plan(ctl.psi_cmd, rep, up)
+            if plan is None:
+                self.events.append(Event(t, EventKind.NO_PLAN))
+        self.episodes.append(Episode(rep, plan, t))
+        self.detector.reset()
+        if plan is None:  # keep pushing; look again after one window
+            self._blank_until = k + self._blank_window
+            return
+        ctl.start_local(plan.part, replace(plan.settings, switch_back_after=None))
+        self._local_end = k + self._local_steps
+        self.state = State.RECOVER
+        self.events.append(
+            Event(t, EventKind.RECOVER, f"{plan.part.front_wheel}-{plan.part.rear_wheel}")
+        )
+
+    def choose_plan(
+        self, psi: np.ndarray, report: StuckReport, up: np.ndarray
+    ) -> RecoveryPlan | None:
+        """The method's plan for ``report`` (None when no plan exists)."""
+        robot, s = self.robot, self.settings
+        if not report.points:
+            return None
+        if s.method == "paper":
+            return paper_plan(robot, report.points[0], s.planner.base)
+        pl = s.planner
+        plans = plan_recovery(robot, psi, report.points, pl, exclude=self.tried, up=up)
+        if not plans and len(report.points) > 1:  # no single arch covers both: strongest first
+            plans = plan_recovery(robot, psi, report.points[:1], pl, exclude=self.tried, up=up)
+        passing = [p for p in plans if p.passed]
+        if passing:
+            return passing[0]
+        # next to a part's end a stuck point cannot rise much: the best flag-free lift
+        low = [p for p in plans if p.verdict == Verdict.LOW_LIFT and p.clearance > 0.015]
+        return max(low, key=lambda p: p.clearance) if low else None

@@ -30,6 +30,7 @@ import numpy as np
 
 from snakeshape.errors import require_positive
 from snakeshape.kinematics.robot import RobotParams
+from snakeshape.loop import HeadCommand
 from snakeshape.sim.terrain import Terrain
 
 
@@ -109,7 +110,7 @@ class TerrainOperator:
     def path_height(self, x: float) -> float:
         return float(np.interp(x, self.x, self.path))
 
-    def command(self, head: np.ndarray, head_rotation: np.ndarray) -> tuple[float, float, float]:
+    def command(self, head: np.ndarray, head_rotation: np.ndarray) -> HeadCommand:
         """(v_c, κ_y, κ_p) for the head at ``head`` with link-1 rotation ``head_rotation``."""
         s = self.settings
         ex = head_rotation[:, 0]
@@ -121,7 +122,7 @@ class TerrainOperator:
         kp = -2.0 * math.sin(a_v) / math.hypot(L, dz)
         a_h = math.atan2(self.lane - head[1], L) - yaw
         ky = 2.0 * math.sin(a_h) / L
-        return (
+        return HeadCommand(
             s.speed,
             float(np.clip(ky, -self._ky_max, self._ky_max)),
             float(np.clip(kp, -self._kp_max, self._kp_max)),

@@ -1,6 +1,6 @@
 """Success-rate study over many seeded step fields, in parallel and resumable.
 
-Each trial (method, seed) runs :func:`~snakeshape.drivers.field.run_field` without
+Each trial (method, seed) runs :func:`~snakeshape.experiments.runner.run_scenario` without
 video in a worker process and writes ``trials/<method>-<seed>.json`` when it
 finishes (written to a temporary name and renamed, so a file is whole or absent).
 Starting the same study again skips the trials already on disk: a crashed or
@@ -19,15 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from snakeshape.drivers.field import (
-    METHODS,
-    autonomy_from_table,
-    check_method,
-    field_scenario,
-    run_field,
-)
+from snakeshape.drivers.settings import METHODS, check_method
 from snakeshape.errors import SimulationError, SnakeshapeError
+from snakeshape.experiments.runner import run_scenario
 from snakeshape.experiments.scenario import load_scenario
+from snakeshape.experiments.seeding import field_scenario
 from snakeshape.io import write_json
 
 
@@ -35,7 +31,7 @@ def _trial(scenario: str, method: str, seed: int) -> dict[str, Any]:
     base = load_scenario(scenario)
     sc = field_scenario(base, seed)
     try:
-        m = run_field(sc, autonomy_from_table(sc.autonomy, method)).metrics
+        m = run_scenario(sc, None, video=False, method=method).metrics.to_json()
     except SimulationError as exc:
         m = {"method": method, "outcome": "failed", "crossed": False,
              "failure_cause": "simulation error", "error": str(exc), "stuck_events": 0,

@@ -1,4 +1,5 @@
-"""The MuJoCo digital twin: a :class:`~snakeshape.interface.RobotInterface` in physics."""
+"""The MuJoCo digital twin: :class:`~snakeshape.interface.RobotInterface` and
+:class:`~snakeshape.interface.GroundTruth` in physics."""
 
 from __future__ import annotations
 
@@ -93,6 +94,12 @@ class MujocoRobot:
         self.data.ctrl[: self._nj] = q0
         mj.mj_forward(self.model, self.data)
         self._total_mass = float(np.sum(m.body_mass))
+        self._head_body = int(self.link_body_ids[0])
+        self._is_robot = np.zeros(m.ngeom, dtype=bool)
+        self._is_robot[self._robot_geoms] = True
+        self._is_box = np.zeros(m.ngeom, dtype=bool)
+        self._is_box[list(self._box_geoms.values())] = True
+        self._elliptic = m.opt.cone == mj.mjtCone.mjCONE_ELLIPTIC
 
     # ------------------------------------------------------------ interface
     def read(self) -> Reading:
@@ -109,6 +116,7 @@ class MujocoRobot:
             imu_acc=s[S["acc"]].copy(),
             imu_gyro=s[S["gyro"]].copy(),
             imu_quat=s[S["quat"]].copy(),
+            head_position=self.data.xpos[self._head_body].copy(),
         )
 
     def send(self, joint_targets: np.ndarray, wheel_speeds: np.ndarray) -> None:
@@ -143,6 +151,15 @@ class MujocoRobot:
 
     def obstacle_force(self, name: str | None = None) -> float:
         """Total normal force between the robot and terrain boxes (or one box) [N]."""
+        d = self.data
+        if name is None and self._elliptic:
+            if d.ncon == 0:
+                return 0.0
+            c = d.contact
+            g1, g2 = c.geom1, c.geom2
+            sel = (self._is_box[g1] & self._is_robot[g2]) | (self._is_box[g2] & self._is_robot[g1])
+            sel &= c.efc_address >= 0
+            return float(np.sum(np.abs(d.efc_force[c.efc_address[sel]])))
         mj = self._mj
         m, d = self.model, self.data
         f6 = np.zeros(6)
@@ -161,6 +178,11 @@ class MujocoRobot:
         R = self.data.xmat[self.link_body_ids].reshape(-1, 3, 3)
         # roll: angle of the link's y axis out of the horizontal plane
         return np.arcsin(np.clip(R[:, 2, 1], -1, 1))
+
+    @property
+    def time(self) -> float:
+        """Simulated time since the model was built [s] (settling included)."""
+        return float(self.data.time)
 
     @property
     def weight(self) -> float:

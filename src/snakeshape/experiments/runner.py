@@ -1,0 +1,165 @@
+"""Run a scenario in the twin: one loop, a scripted or field driver, observers, metrics.
+
+:func:`run_scenario` builds the :class:`~snakeshape.sim.twin.MujocoRobot`, the
+driver (:class:`~snakeshape.drivers.scripted.ScriptedDriver` for ``[[phases]]``,
+:class:`~snakeshape.drivers.field.FieldSupervisor` for ``[autonomy]``) and the
+observers (memory + CSV log, video, progress bar), runs :func:`~snakeshape.loop.run_loop`
+and writes ``metrics.json``. A failed or interrupted run still writes its log and
+metrics (with the error) and keeps the partial video.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from snakeshape.control.controller import SnakeController
+from snakeshape.drivers.field import FieldSupervisor
+from snakeshape.drivers.scripted import PhaseSpan, ScriptedDriver, ScriptedPhase
+from snakeshape.drivers.settings import AutonomySettings, check_method
+from snakeshape.errors import SnakeshapeError
+from snakeshape.experiments.metrics import field_metrics, scripted_metrics
+from snakeshape.experiments.scenario import Scenario
+from snakeshape.io import write_json
+from snakeshape.kinematics.deforming import DeformingPart
+from snakeshape.loop import HeadCommand, Observer, run_loop
+from snakeshape.observers.log import RunLog
+from snakeshape.results import Cause, Outcome, RunMetrics
+from snakeshape.sim.twin import MujocoRobot
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished run: its metrics, the in-memory log, the phase spans, the video."""
+
+    metrics: RunMetrics
+    log: RunLog
+    spans: tuple[PhaseSpan, ...]
+    video: Path | None = None
+
+
+def scripted_phases(sc: Scenario) -> list[ScriptedPhase]:
+    """The scenario's ``[[phases]]`` as driver phases (durations as step counts)."""
+    out = []
+    for p in sc.phases:
+        steps = int(round(p.duration / sc.period))
+        head = HeadCommand(p.v_c, p.kappa_y, p.kappa_p)
+        part = DeformingPart(sc.robot, p.front_wheel, p.rear_wheel) if p.mode == "local" else None
+        out.append(ScriptedPhase(p.name, p.mode, steps, head, part, p.local))
+    return out
+
+
+def make_twin(sc: Scenario) -> MujocoRobot:
+    """The scenario's twin, settled on the terrain."""
+    twin = MujocoRobot(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw,
+                       sc.initial_joint_angles, sc.period)  # fmt: skip
+    twin.settle(sc.settle)
+    return twin
+
+
+def autonomy_for(sc: Scenario, method: str | None) -> AutonomySettings:
+    """The scenario's ``[autonomy]`` settings, with the method overridden if given."""
+    if sc.autonomy is None:
+        raise SnakeshapeError(f"scenario {sc.name} has no [autonomy] table")
+    a = sc.autonomy
+    if not isinstance(a, AutonomySettings):  # a raw table (scenario loader of 0.1)
+        a = _legacy_autonomy(a)
+    return replace(a, method=check_method(method)) if method is not None else a
+
+
+def run_scenario(
+    scenario: Scenario,
+    out: Path | None = None,
+    video: bool = True,
+    progress: bool = False,
+    recovery: bool = True,
+    method: str | None = None,
+    extra_observers: tuple[Observer, ...] = (),
+) -> RunResult:
+    """Run ``scenario`` in the twin; write ``log.csv``, ``metrics.json`` (and video) to ``out``.
+
+    Scripted scenarios run their phases (``recovery=False`` replaces local phases by
+    more shape shift); field scenarios run the supervisor with ``method`` (default:
+    the scenario's; ``recovery=False`` means ``shape-shift``).
+    """
+    sc = scenario
+    field = sc.autonomy is not None
+    if field:
+        settings = autonomy_for(sc, "shape-shift" if not recovery else method)
+    elif method is not None:
+        raise SnakeshapeError(f"--method applies to field scenarios, not {sc.name}")
+    else:
+        sc = sc if recovery else sc.without_recovery()
+    wall0 = time.perf_counter()
+    twin = make_twin(sc)
+    ctl = SnakeController.from_joint_angles(sc.robot, sc.initial_joint_angles, sc.period)
+    driver: FieldSupervisor | ScriptedDriver
+    if field:
+        driver = FieldSupervisor(sc.robot, sc.terrain, settings, sc.period)
+        max_steps = driver.max_steps + 1
+    else:
+        driver = ScriptedDriver(scripted_phases(sc))
+        max_steps = driver.total_steps + 1
+    log = RunLog(sc.robot, max_steps, out / "log.csv" if out is not None else None)
+    observers: list[Observer] = [log]
+    vid = None
+    if video and out is not None:
+        from snakeshape.observers.video import VideoObserver
+
+        vid = VideoObserver(out)
+        observers.append(vid)
+    if progress:
+        from snakeshape.observers.progress import ProgressBar
+
+        observers.append(ProgressBar(max_steps - 1, sc.name))
+    observers.extend(extra_observers)
+    error: str | None = None
+    try:
+        run_loop(twin, ctl, driver, observers, max_steps)
+    except KeyboardInterrupt:
+        error = "interrupted"
+        raise
+    except Exception as exc:
+        error = f"{type(exc).__name__}: {exc}"
+        raise
+    finally:
+        wall = time.perf_counter() - wall0
+        video_name = vid.path.name if vid is not None and vid.path else None
+        video_error = vid.error if vid is not None else None
+        if isinstance(driver, FieldSupervisor):
+            if error is not None:
+                interrupted = error == "interrupted"
+                driver.outcome = Outcome.ERROR
+                driver.cause = Cause.INTERRUPTED if interrupted else Cause.SIMULATION_ERROR
+            metrics = field_metrics(
+                sc, driver, log, twin, wall_seconds=wall, error=error,
+                rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
+            )  # fmt: skip
+            spans = tuple(log.label_spans())
+        else:
+            metrics = scripted_metrics(
+                sc, driver, log, twin, recovery, wall_seconds=wall, error=error,
+                rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
+            )  # fmt: skip
+            spans = tuple(driver.spans)
+        if out is not None:
+            write_json(out / "metrics.json", metrics.to_json())
+    return RunResult(metrics, log, spans, vid.path if vid is not None else None)
+
+
+def _legacy_autonomy(table: dict) -> AutonomySettings:
+    from snakeshape.autonomy.planner import PlannerSettings
+    from snakeshape.autonomy.stuck import StuckRule
+    from snakeshape.config.specs import local_settings_from_table
+    from snakeshape.drivers.operator import OperatorSettings
+
+    t = dict(table)
+    rule = StuckRule(**t.pop("rule", {}))
+    op = OperatorSettings(**t.pop("operator", {}))
+    pl = dict(t.pop("planner", {}))
+    base = local_settings_from_table(pl.pop("local", {}), "autonomy.planner.local")
+    for k in ("spans", "heights"):
+        if k in pl:
+            pl[k] = tuple(pl[k])
+    return AutonomySettings(rule=rule, planner=PlannerSettings(base=base, **pl), operator=op, **t)

@@ -1,0 +1,262 @@
+"""The per-period log: one preallocated table in memory and the same rows in ``log.csv``.
+
+:class:`PeriodLog` turns each period into one row of floats (the columns in
+:func:`log_columns`) without allocating per step; :class:`MemoryLog` keeps the rows
+in an array sized for the run (its memory is fixed when the run starts);
+:class:`CsvLog` writes them to ``log.csv`` in blocks, flushed every second of robot
+time, so an interrupted or failed run keeps what it logged. Ground-truth columns
+(centre of mass, tail, obstacle force) are NaN on a robot without
+:class:`~snakeshape.interface.GroundTruth`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from snakeshape.autonomy.travel import HeadTravel
+from snakeshape.control.controller import Command, Mode, SnakeController
+from snakeshape.drivers.scripted import PhaseSpan
+from snakeshape.errors import SnakeshapeError
+from snakeshape.interface import GroundTruth, Reading, RobotInterface
+from snakeshape.kinematics.robot import RobotParams
+from snakeshape.loop import Driver, HeadCommand
+
+MODE_CODE = {Mode.SHAPE_SHIFT: 0.0, Mode.LOCAL: 1.0}
+MODE_NAME = {0: Mode.SHAPE_SHIFT.value, 1: Mode.LOCAL.value}
+
+
+def log_columns(robot: RobotParams) -> list[str]:
+    """Column names of the log, in order."""
+    nj, n = robot.n_joints, robot.n_wheels
+    return (
+        ["t", "phase", "mode", "v_c", "kappa_y", "kappa_p", "head_x", "head_y", "head_z",
+         "head_qw", "head_qx", "head_qy", "head_qz", "head_distance_m", "commanded_m",
+         "com_x", "com_y", "com_z", "tail_x", "obstacle_force_N", "belly_force_N", "d_c_m",
+         "V2", "roll_max_deg"]
+        + [f"e{i}" for i in range(1, 7)]
+        + [f"psi{j}" for j in range(1, nj + 1)]
+        + [f"psi_cmd{j}" for j in range(1, nj + 1)]
+        + [f"wheel_cmd{j}{s}" for j in range(1, n + 1) for s in "lr"]
+        + [f"wheel_speed{j}{s}" for j in range(1, n + 1) for s in "lr"]
+        + [f"wheel_torque{j}{s}" for j in range(1, n + 1) for s in "lr"]
+        + [f"belly{k}" for k in range(1, 2 * n + 1)]
+    )  # fmt: skip
+
+
+class PeriodLog:
+    """Fills one row per period; subclasses (or sinks) keep or write it.
+
+    The phase column holds the index of the driver's label in :attr:`labels`.
+    """
+
+    def __init__(self, robot: RobotParams, max_steps: int):
+        self.robot = robot
+        self.columns = log_columns(robot)
+        self.index = {c: i for i, c in enumerate(self.columns)}
+        self.row = np.full(len(self.columns), math.nan)
+        self.labels: list[str] = []
+        self._label_ids: dict[str, int] = {}
+        self.travel = HeadTravel()
+        self._truth: GroundTruth | None = None
+        self._period = 0.05
+        nj, n = robot.n_joints, robot.n_wheels
+        i = self.index
+        self._sl_e = slice(i["e1"], i["e1"] + 6)
+        self._sl_psi = slice(i["psi1"], i["psi1"] + nj)
+        self._sl_cmd = slice(i["psi_cmd1"], i["psi_cmd1"] + nj)
+        self._sl_wc = slice(i["wheel_cmd1l"], i["wheel_cmd1l"] + 2 * n)
+        self._sl_ws = slice(i["wheel_speed1l"], i["wheel_speed1l"] + 2 * n)
+        self._sl_wt = slice(i["wheel_torque1l"], i["wheel_torque1l"] + 2 * n)
+        self._sl_b = slice(i["belly1"], i["belly1"] + 2 * n)
+        if max_steps < 1:
+            raise SnakeshapeError(f"a run needs ≥ 1 period, got {max_steps}")
+        self.max_steps = int(max_steps)
+
+    # -- observer protocol
+    def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
+        self._truth = robot if isinstance(robot, GroundTruth) else None
+        self._period = robot.period
+        self.travel.start(reading)
+
+    def record(
+        self, k: int, reading: Reading, cmd: Command, head: HeadCommand, driver: Driver
+    ) -> None:
+        r, i = self.row, self.index
+        v = head.v_c if cmd.mode == Mode.SHAPE_SHIFT else 0.0
+        self.travel.update(reading, v * self._period)
+        label = driver.label
+        lid = self._label_ids.get(label)
+        if lid is None:
+            lid = self._label_ids[label] = len(self.labels)
+            self.labels.append(label)
+        r[i["t"]] = k * self._period
+        r[i["phase"]] = lid
+        r[i["mode"]] = MODE_CODE[cmd.mode]
+        r[i["v_c"]] = v
+        r[i["kappa_y"]] = head.kappa_y
+        r[i["kappa_p"]] = head.kappa_p
+        hp = reading.head_position
+        if hp is not None:
+            r[i["head_x"] : i["head_x"] + 3] = hp
+        r[i["head_qw"] : i["head_qw"] + 4] = reading.imu_quat
+        r[i["head_distance_m"]] = self.travel.distance
+        r[i["commanded_m"]] = self.travel.commanded
+        tr = self._truth
+        if tr is not None:
+            r[i["com_x"] : i["com_x"] + 3] = tr.com()
+            r[i["tail_x"]] = tr.joint_points()[-1, 0]
+            r[i["obstacle_force_N"]] = tr.obstacle_force()
+            r[i["roll_max_deg"]] = math.degrees(float(np.max(np.abs(tr.roll_angles()))))
+        r[i["belly_force_N"]] = float(np.sum(reading.belly_forces))
+        info = cmd.local
+        if info is not None:
+            r[self._sl_e] = info.error
+            r[i["d_c_m"]] = info.d_c
+            r[i["V2"]] = info.V2
+        else:
+            r[self._sl_e] = math.nan
+            r[i["d_c_m"]] = math.nan
+            r[i["V2"]] = math.nan
+        r[self._sl_psi] = reading.joint_angles
+        r[self._sl_cmd] = cmd.joint_targets
+        r[self._sl_wc] = cmd.wheel_speeds.ravel()
+        r[self._sl_ws] = reading.wheel_speeds.ravel()
+        r[self._sl_wt] = reading.wheel_torques.ravel()
+        r[self._sl_b] = reading.belly_forces
+        self.emit(k, r)
+
+    def emit(self, k: int, row: np.ndarray) -> None:  # pragma: no cover - overridden
+        """Keep or write ``row`` (the row buffer is reused: copy what you keep)."""
+
+    def close(self, error: str | None) -> None:
+        """Nothing to release here."""
+
+
+class MemoryLog(PeriodLog):
+    """Every row in a preallocated array (fixed memory for the whole run)."""
+
+    def __init__(self, robot: RobotParams, max_steps: int):
+        super().__init__(robot, max_steps)
+        self.data = np.full((self.max_steps, len(self.columns)), math.nan)
+        self.n = 0
+
+    def emit(self, k: int, row: np.ndarray) -> None:
+        if self.n < self.max_steps:
+            self.data[self.n] = row
+            self.n += 1
+
+    def column(self, name: str) -> np.ndarray:
+        """One column over the periods logged so far (a view)."""
+        return self.data[: self.n, self.index[name]]
+
+    def block(self, first: str, width: int) -> np.ndarray:
+        """``width`` adjacent columns from ``first`` (a view), e.g. all ψ."""
+        j = self.index[first]
+        return self.data[: self.n, j : j + width]
+
+    def body_points(self, row: int) -> np.ndarray:
+        """World positions of head point, joints and tail at ``row`` (from FK of the log)."""
+        from snakeshape.kinematics.robot import forward_kinematics
+        from snakeshape.kinematics.so3 import matrix_from_quat
+
+        d = self.data[row]
+        i, nj = self.index, self.robot.n_joints
+        psi = np.clip(d[i["psi1"] : i["psi1"] + nj], -self.robot.joint_limits,
+                      self.robot.joint_limits)  # fmt: skip
+        hp = d[i["head_x"] : i["head_x"] + 3]
+        R = matrix_from_quat(d[i["head_qw"] : i["head_qw"] + 4])
+        return forward_kinematics(self.robot, psi, np.nan_to_num(hp), R).points
+
+    @property
+    def modes(self) -> np.ndarray:
+        return self.column("mode")
+
+    def label_spans(self) -> list[PhaseSpan]:
+        """Stretches of rows with one driver label (a field run's phases)."""
+        ph, mode = self.column("phase"), self.modes
+        spans: list[PhaseSpan] = []
+        start = 0
+        for i in range(1, len(ph) + 1):
+            if i == len(ph) or ph[i] != ph[start]:
+                m = MODE_NAME[int(mode[start])]
+                spans.append(PhaseSpan(self.labels[int(ph[start])], m, start, i))
+                start = i
+        return spans
+
+
+class CsvLog:
+    """Writes the rows of a :class:`PeriodLog` to ``log.csv`` in blocks.
+
+    Usage: pass it a source log (its ``sink``); rows are buffered and written every
+    ``flush_every`` periods and at close, so a failed run keeps its rows.
+    """
+
+    def __init__(self, path: Path, columns: list[str], flush_every: int = 20):
+        self.path = path
+        self.columns = columns
+        self.flush_every = max(1, int(flush_every))
+        self._buf = np.empty((self.flush_every, len(columns)))
+        self._n = 0
+        self._phase_col = columns.index("phase")
+        self._mode_col = columns.index("mode")
+        try:
+            self._f = path.open("w", newline="")
+            self._f.write(",".join(columns) + "\n")
+        except OSError as exc:
+            raise SnakeshapeError(f"cannot write {path}: {exc.strerror or exc}") from None
+        fmt = ["%.6g"] * len(columns)
+        fmt[self._phase_col] = "%d"
+        fmt[self._mode_col] = "%s"
+        self._fmt = ",".join(fmt) + "\n"
+        self.labels: list[str] = []
+
+    def add(self, row: np.ndarray) -> None:
+        self._buf[self._n] = row
+        self._n += 1
+        if self._n == self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._n == 0 or self._f.closed:
+            return
+        lines = []
+        pc, mc = self._phase_col, self._mode_col
+        for row in self._buf[: self._n]:
+            vals = row.tolist()
+            vals[pc] = int(vals[pc])
+            vals[mc] = MODE_NAME[int(vals[mc])]
+            lines.append(self._fmt % tuple(vals))
+        try:
+            self._f.write("".join(lines))
+            self._f.flush()
+        except OSError as exc:
+            self._n = 0
+            raise SnakeshapeError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._n = 0
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            if not self._f.closed:
+                self._f.close()
+
+
+class RunLog(MemoryLog):
+    """The memory log, also written to ``log.csv`` when ``csv_path`` is given."""
+
+    def __init__(self, robot: RobotParams, max_steps: int, csv_path: Path | None = None):
+        super().__init__(robot, max_steps)
+        self.csv = CsvLog(csv_path, self.columns) if csv_path is not None else None
+
+    def emit(self, k: int, row: np.ndarray) -> None:
+        super().emit(k, row)
+        if self.csv is not None:
+            self.csv.add(row)
+
+    def close(self, error: str | None) -> None:
+        if self.csv is not None:
+            self.csv.close()

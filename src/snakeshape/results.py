@@ -1,0 +1,244 @@
+"""Typed results of a run, shared by scripted and field runs, with one JSON form.
+
+:class:`RunMetrics` is what ``metrics.json`` holds (``to_json``) and what a study
+trial stores; callers branch on its enums (:class:`Outcome`, :class:`Cause`,
+:class:`EventKind`), never on the text of a message. ``from_json`` reads it back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class Outcome(enum.StrEnum):
+    """How a run ended."""
+
+    SUCCEEDED = "succeeded"  # a scripted run met its success criteria
+    CROSSED = "crossed"  # a field run got its tail past the field
+    FAILED = "failed"
+    ERROR = "error"  # the run stopped on an error or an interrupt
+
+
+class Cause(enum.StrEnum):
+    """Why a run failed (the paper's Fig. 12 cases and the others seen in the twin)."""
+
+    TWO_STUCK_POINTS = "two stuck points"
+    NEW_STUCK_TRAILING = "new stuck point in the trailing part"
+    TIPPED_OVER = "tipped over"
+    TIME_LIMIT = "stuck at the time limit"
+    RECOVERIES_EXHAUSTED = "recoveries exhausted"
+    NO_PROGRESS = "too little progress"
+    NOT_CLEARED = "tail did not pass the obstacle"
+    SIMULATION_ERROR = "simulation error"
+    INTERRUPTED = "interrupted"
+
+
+class EventKind(enum.StrEnum):
+    """What happened at an event of a run."""
+
+    STUCK = "stuck"
+    RECOVER = "recover"
+    RESUME = "resume"
+    NO_PLAN = "no feasible plan"
+    TIPPED = "tipped over"
+    RIGHTING = "righting"
+    RIGHTED = "righted"
+    CROSSED = "crossed"
+
+
+@dataclass(frozen=True)
+class Event:
+    """One event: time [s], kind, and a short human-readable detail."""
+
+    t: float
+    kind: EventKind
+    detail: str = ""
+
+    @property
+    def what(self) -> str:
+        return f"{self.kind.value} {self.detail}".strip()
+
+
+@dataclass(frozen=True)
+class PhaseMetrics:
+    """One phase (scripted) or one stretch of one mode (field)."""
+
+    name: str
+    mode: str
+    start_s: float
+    end_s: float
+    progress_m: float  # head travel along its driven path
+    com_progress_m: float | None  # centre-of-mass travel (ground truth; None on hardware)
+    commanded_m: float
+    stuck: bool
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+    @property
+    def progress_ratio(self) -> float | None:
+        return self.progress_m / self.commanded_m if self.commanded_m > 0 else None
+
+
+@dataclass(frozen=True)
+class StuckPointRecord:
+    front_wheel: int
+    rear_wheel: int
+    force_N: float
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """A stuck event and what the supervisor did about it."""
+
+    t: float
+    points: tuple[StuckPointRecord, ...]
+    progress_ratio: float
+    plan: str | None  # the plan executed, described; None when none was
+
+
+@dataclass(frozen=True)
+class LocalMetrics:
+    """Local body shape control over the run (the paper's Fig. 9 quantities)."""
+
+    max_position_error_m: float
+    max_position_error_after_1s_m: float | None
+    max_orientation_error_rad: float
+    d_c_initial_m: float
+    d_c_final_m: float
+    v2_max: float
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """Everything a run reports; ``metrics.json`` is :meth:`to_json`."""
+
+    scenario: str
+    kind: str  # "scripted" | "field"
+    outcome: Outcome
+    success: bool
+    failure_cause: Cause | None
+    method: str | None
+    seed: int | None
+    sim_seconds: float
+    wall_seconds: float
+    time_s: float = 0.0  # time the loop ran (from its step count) [s]
+    phases: tuple[PhaseMetrics, ...] = ()
+    events: tuple[Event, ...] = ()
+    episodes: tuple[EpisodeRecord, ...] = ()
+    local: LocalMetrics | None = None
+    head_distance_m: float = 0.0
+    commanded_m: float = 0.0
+    max_joint_ratio: float = 0.0
+    max_joint_ratio_measured: float = 0.0
+    belly_contact_force_before_N: float | None = None
+    belly_contact_force_after_N: float | None = None
+    obstacle_force_before_N: float | None = None
+    obstacle_force_after_N: float | None = None
+    robot_weight_N: float | None = None
+    tail_x_final_m: float | None = None
+    goal_x_m: float | None = None
+    tail_cleared_obstacle: bool | None = None
+    roll_max_deg: float | None = None
+    rate_limited_periods: int = 0
+    error: str | None = None
+    video: str | None = None
+    video_error: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def stuck_events(self) -> int:
+        return sum(1 for e in self.events if e.kind == EventKind.STUCK)
+
+    @property
+    def recoveries(self) -> int:
+        return sum(1 for e in self.events if e.kind == EventKind.RECOVER)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_seconds / max(self.wall_seconds, 1e-9)
+
+    def to_json(self) -> dict[str, Any]:
+        """The documented JSON form (README, "metrics.json")."""
+        d: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            if f.name in ("phases", "events", "episodes", "local", "extra"):
+                continue
+            v = getattr(self, f.name)
+            d[f.name] = v.value if isinstance(v, enum.Enum) else v
+        d["recovered"] = self.success  # the name of the 0.1 metrics
+        d["crossed"] = self.outcome == Outcome.CROSSED
+        d["stuck_events"] = self.stuck_events
+        d["recoveries"] = self.recoveries
+        d["real_time_factor"] = self.real_time_factor
+        d["phases"] = [
+            {**_plain(p), "duration_s": p.duration_s, "progress_ratio": p.progress_ratio}
+            for p in self.phases
+        ]
+        d["events"] = [{"t": e.t, "kind": e.kind.value, "what": e.what} for e in self.events]
+        d["episodes"] = [_plain(e) for e in self.episodes]
+        local = _plain(self.local) if self.local is not None else {}
+        for k in (f.name for f in dataclasses.fields(LocalMetrics)):
+            d[k] = local.get(k)
+        d.update(self.extra)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> RunMetrics:
+        """Read back :meth:`to_json` (unknown keys go to ``extra``)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        derived = {"recovered", "crossed", "stuck_events", "recoveries", "real_time_factor"}
+        local_keys = {f.name for f in dataclasses.fields(LocalMetrics)}
+        kw: dict[str, Any] = {}
+        extra: dict[str, Any] = {}
+        for k, v in d.items():
+            if k in derived or k in local_keys:
+                continue
+            if k in names:
+                kw[k] = v
+            else:
+                extra[k] = v
+        kw["outcome"] = Outcome(kw["outcome"])
+        kw["failure_cause"] = Cause(kw["failure_cause"]) if kw.get("failure_cause") else None
+        kw["phases"] = tuple(
+            PhaseMetrics(**{k: p[k] for k in _field_names(PhaseMetrics)})
+            for p in kw.get("phases", ())
+        )
+        kw["events"] = tuple(
+            Event(e["t"], EventKind(e["kind"]), e["what"][len(e["kind"]) :].strip())
+            for e in kw.get("events", ())
+        )
+        kw["episodes"] = tuple(
+            EpisodeRecord(
+                e["t"],
+                tuple(StuckPointRecord(**p) for p in e["points"]),
+                e["progress_ratio"],
+                e["plan"],
+            )
+            for e in kw.get("episodes", ())
+        )
+        if d.get("max_position_error_m") is not None:
+            kw["local"] = LocalMetrics(**{k: d[k] for k in local_keys})
+        kw["extra"] = {**kw.get("extra", {}), **extra}
+        return cls(**kw)
+
+
+def _field_names(cls: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple | list):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj

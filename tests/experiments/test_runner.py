@@ -1,0 +1,61 @@
+import json
+
+import pytest
+
+from snakeshape.errors import SimulationError
+from snakeshape.experiments.runner import run_scenario
+from snakeshape.experiments.scenario import load_scenario
+from snakeshape.results import Cause, Outcome, RunMetrics
+from snakeshape.sim.twin import MujocoRobot
+
+
+def test_stuck_initial_recovers():
+    """Exp. 4.1 end to end: stuck under shape shift, lifted by local control, moves on."""
+    m = run_scenario(load_scenario("stuck-initial"), None, video=False).metrics
+    push, recover, resume = m.phases
+    assert recover.mode == "local"
+    assert push.progress_m < 0.2 * push.commanded_m
+    assert m.belly_contact_force_before_N > 30.0  # the box carries most of the weight
+    assert m.belly_contact_force_after_N < 1.0  # lifted off
+    assert m.local is not None and m.local.d_c_final_m < m.local.d_c_initial_m
+    assert m.max_joint_ratio < 1.0
+    assert resume.progress_m >= 0.8 * resume.commanded_m
+    assert m.tail_cleared_obstacle and m.success and m.outcome == Outcome.SUCCEEDED
+    # the JSON form reads back to the same result
+    assert RunMetrics.from_json(json.loads(json.dumps(m.to_json()))) == m
+
+
+def test_stuck_initial_without_recovery_stays_stuck():
+    m = run_scenario(load_scenario("stuck-initial"), None, video=False, recovery=False).metrics
+    assert not m.success and m.failure_cause == Cause.NO_PROGRESS
+    for ph in m.phases:
+        assert ph.progress_m < 0.2 * ph.commanded_m
+
+
+def test_failed_run_keeps_its_log(tmp_path, monkeypatch):
+    calls = {"n": 0}
+    real = MujocoRobot.advance
+
+    def flaky(self):
+        calls["n"] += 1
+        if calls["n"] > 60:
+            raise SimulationError("simulation diverged (test)")
+        real(self)
+
+    monkeypatch.setattr(MujocoRobot, "advance", flaky)
+    with pytest.raises(SimulationError):
+        run_scenario(load_scenario("flat"), tmp_path, video=False)
+    rows = (tmp_path / "log.csv").read_text().splitlines()
+    assert len(rows) > 40  # header + the periods run before the failure
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert "diverged" in m["error"] and m["outcome"] == "error"
+    assert m["failure_cause"] == "simulation error"
+
+
+def test_turn_progress_follows_the_driven_path():
+    """A turn keeps its commanded pace along the head's own path (not the body chord)."""
+    m = run_scenario(load_scenario("turn"), None, video=False).metrics
+    for ph in m.phases:
+        if ph.commanded_m > 0:
+            assert ph.progress_ratio is not None and ph.progress_ratio > 0.9, ph
+    assert m.success

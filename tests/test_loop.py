@@ -1,0 +1,109 @@
+"""The one loop drives a robot that is not MuJoCo: scripted phases and the field supervisor."""
+
+import math
+
+import numpy as np
+
+from snakeshape.control.controller import Mode, SnakeController
+from snakeshape.control.local_control import LocalSettings
+from snakeshape.drivers.field import FieldSupervisor, State
+from snakeshape.drivers.scripted import ScriptedDriver, ScriptedPhase
+from snakeshape.drivers.settings import AutonomySettings
+from snakeshape.interface import GroundTruth, Reading, RobotInterface, validate_command
+from snakeshape.kinematics.deforming import DeformingPart
+from snakeshape.kinematics.robot import preset_robot
+from snakeshape.loop import HeadCommand, run_loop
+from snakeshape.observers.log import MemoryLog
+from snakeshape.results import EventKind
+from snakeshape.sim.terrain import Box, Terrain
+
+ROBOT = preset_robot("t2-snake-3.1")
+
+
+class KinematicRobot:
+    """Servos reach their targets in one period; the head rolls forward at the speed of
+    the first wheel pair along x. ``stuck_until_arch``: a load under link 9 holds the
+    robot until the pitch joints around it have lifted it (an arch of ≥ 0.3 rad)."""
+
+    def __init__(self, period=0.05, stuck_until_arch=False):
+        self.robot, self.period = ROBOT, period
+        self.q = np.zeros(ROBOT.n_joints)
+        self._target = self.q.copy()
+        self._wheels = np.zeros((ROBOT.n_wheels, 2))
+        self.head = np.array([0.0, 0.0, 0.05])
+        self.k = 0
+        self.stuck = stuck_until_arch
+        self.sent = []
+
+    def read(self) -> Reading:
+        n = ROBOT.n_wheels
+        belly = np.zeros(2 * n)
+        torques = np.zeros((n, 2))
+        if self.stuck:
+            belly[8] = 40.0
+            torques[:] = 1.0
+        return Reading(
+            self.k * self.period, self.q.copy(), np.zeros_like(self.q), self._wheels.copy(),
+            torques, 1.0, belly, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
+            self.head.copy(),
+        )  # fmt: skip
+
+    def send(self, joint_targets, wheel_speeds):
+        self._target, self._wheels = validate_command(ROBOT, joint_targets, wheel_speeds)
+        self.sent.append(self._target.copy())
+
+    def advance(self):
+        self.q = self._target.copy()
+        if self.stuck and np.max(np.abs(self.q[[7, 9]])) > 0.3:
+            self.stuck = False  # the arch lifted link 9 off its load
+        if not self.stuck:
+            self.head[0] += self.period * ROBOT.wheel_radius * float(np.mean(self._wheels[0]))
+        self.k += 1
+
+
+def test_kinematic_robot_is_a_robot_but_has_no_ground_truth():
+    r = KinematicRobot()
+    assert isinstance(r, RobotInterface) and not isinstance(r, GroundTruth)
+
+
+def test_scripted_phases_through_the_loop():
+    robot = KinematicRobot()
+    ctl = SnakeController(ROBOT, robot.period)
+    part = DeformingPart(ROBOT, 3, 7)
+    driver = ScriptedDriver([
+        ScriptedPhase("drive", "shape_shift", 40, HeadCommand(0.05)),
+        ScriptedPhase("lift", "local", 100, part=part, local=LocalSettings()),
+        ScriptedPhase("resume", "shape_shift", 60, HeadCommand(0.05)),
+    ])  # fmt: skip
+    log = MemoryLog(ROBOT, driver.total_steps + 1)
+    summary = run_loop(robot, ctl, driver, [log], driver.total_steps + 1)
+    assert summary.steps == driver.total_steps == log.n == 200
+    modes = log.modes
+    assert np.all(modes[:40] == 0) and np.all(modes[40:140] == 1) and np.all(modes[140:] == 0)
+    np.testing.assert_allclose(log.column("t"), 0.05 * np.arange(1, 201), atol=1e-12)
+    # the head moved at the commanded pace while shape shift ran
+    drive = log.column("head_distance_m")
+    assert drive[39] == np.float64(drive[39]) and abs(drive[39] - 40 * 0.05 * 0.05) < 1e-3
+    assert ctl.mode == Mode.SHAPE_SHIFT
+    for q in robot.sent:
+        assert np.all(np.isfinite(q)) and np.all(np.abs(q) <= ROBOT.joint_limits + 1e-12)
+    # ground-truth columns stay empty on a robot without ground truth
+    assert np.all(np.isnan(log.column("com_x")))
+
+
+def test_field_supervisor_recovers_a_kinematic_robot():
+    """Stuck (no progress, load under link 9) → plan → local control → resume → crossed."""
+    robot = KinematicRobot(stuck_until_arch=True)
+    terrain = Terrain((Box(1.6, 0.0, 0.09, 0.09, 0.01),), "test")  # the goal: x ≈ 1.7 m
+    settings = AutonomySettings(method="auto", time_limit=120.0, local_duration=12.0)
+    sup = FieldSupervisor(ROBOT, terrain, settings, robot.period)
+    ctl = SnakeController(ROBOT, robot.period)
+    log = MemoryLog(ROBOT, sup.max_steps + 1)
+    run_loop(robot, ctl, sup, [log], sup.max_steps + 1)
+    kinds = [e.kind for e in sup.events]
+    assert kinds[:3] == [EventKind.STUCK, EventKind.RECOVER, EventKind.RESUME], kinds
+    assert kinds[-1] == EventKind.CROSSED and sup.state == State.DONE
+    assert sup.outcome is not None and sup.outcome.value == "crossed"
+    p = sup.episodes[0].report.points[0]
+    assert (p.front_wheel, p.rear_wheel) == (4, 5)  # link 9: between wheels 4 and 5
+    assert math.isfinite(log.column("d_c_m")[log.modes == 1].max())
