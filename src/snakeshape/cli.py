@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -155,28 +154,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_study(args: argparse.Namespace) -> int:
-    from snakeshape.experiments.study import run_study, summary_table
-    from snakeshape.io import prepare_out
-
-    methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
-    if args.trials <= 0:
-        raise SnakeshapeError(f"--trials must be a positive integer, got {args.trials}")
-    if args.workers <= 0:
-        raise SnakeshapeError(f"--workers must be a positive integer, got {args.workers}")
-    out = prepare_out(args.out)
-    try:
-        summary = run_study(args.scenario, args.trials, args.seed, args.workers, out, methods,
-                            progress=not args.quiet)  # fmt: skip
-    except KeyboardInterrupt:
-        print(f"snakeshape study: interrupted; finished trials are kept in {out}/trials "
-              "(run the same command again to continue)", file=sys.stderr)  # fmt: skip
-        return 130
-    print(summary_table(summary))
-    print(f"-> {out}/summary.json, summary.md, study.png")
-    return 0
-
-
 def _cmd_export_model(args: argparse.Namespace) -> int:
     from snakeshape.kinematics.robot import robot_from_spec
     from snakeshape.sim.model import build_mjcf
@@ -225,15 +202,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, help="field scenarios: the step field's seed")
     r.add_argument("--method", help="field scenarios: shape-shift | paper | auto")
     r.set_defaults(func=_cmd_run)
-    st = sub.add_parser("study", help="success-rate study over seeded step fields")
-    st.add_argument("scenario", help="a field scenario (e.g. step-field)")
-    st.add_argument("--trials", type=int, required=True, help="number of fields (seeds)")
-    st.add_argument("--seed", type=int, default=0, help="first seed")
-    st.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes")
-    st.add_argument("--methods", default="shape-shift,paper,auto", help="comma-separated")
-    st.add_argument("--out", required=True, help="output folder (resumes if it holds trials)")
-    st.add_argument("--quiet", action="store_true", help="no progress bar")
-    st.set_defaults(func=_cmd_study)
+    from snakeshape.experiments.commands import register as register_experiments
+
+    register_experiments(sub)
+    try:
+        from snakeshape.console.commands import register as register_console
+    except ImportError:  # the console is an optional part (viser)
+        pass
+    else:
+        register_console(sub)
     e = sub.add_parser("export-model", help="write the robot's MJCF for MuJoCo's viewer")
     e.add_argument("--out", required=True, help="output .xml path")
     e.add_argument("--robot", help="robot parameter TOML (default: t2-snake-3.1)")

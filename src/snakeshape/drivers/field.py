@@ -149,6 +149,10 @@ class FieldSupervisor:
     def start(self, reading: Reading, controller: SnakeController) -> None:
         self.travel.start(reading)
 
+    def extra_metrics(self) -> dict[str, object]:
+        """Driver-specific entries merged into ``metrics.json`` (JSON-able values)."""
+        return {}
+
     def decide(
         self, k: int, t: float, reading: Reading, controller: SnakeController
     ) -> HeadCommand | None:

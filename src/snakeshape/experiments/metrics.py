@@ -185,5 +185,5 @@ def field_metrics(
         wall_seconds=wall_seconds, phases=_phases(sc, log, log.label_spans(), 0.0),
         events=tuple(driver.events), episodes=episodes, local=_local(log, sc.period),
         goal_x_m=driver.goal_x, rate_limited_periods=rate_limited, error=error, video=video,
-        video_error=video_error, **_common(sc, log, twin),
+        video_error=video_error, extra=dict(driver.extra_metrics()), **_common(sc, log, twin),
     )  # fmt: skip
