@@ -15,6 +15,17 @@ from snakeshape.kinematics.robot import RobotParams
 
 plt.rcParams.update({"figure.dpi": 120, "savefig.dpi": 150, "font.size": 9})
 
+#: One colour per recovery method, shared by every run and study figure (Okabe-Ito palette).
+METHOD_COLORS: dict[str, str] = {"shape-shift": "#7f7f7f", "paper": "#0072B2", "auto": "#D55E00"}
+#: Display names of the methods (legends, tables).
+METHOD_NAMES: dict[str, str] = {
+    "shape-shift": "(a) shape shift only",
+    "paper": "(b) paper's fixed setting",
+    "auto": "(c) automatic planning",
+}
+#: Short names for crowded axes (tick labels).
+METHOD_SHORT: dict[str, str] = {"shape-shift": "shape shift", "paper": "paper", "auto": "auto"}
+
 
 def _equal_3d(ax, pts: np.ndarray) -> None:
     lo, hi = pts.min(axis=0), pts.max(axis=0)
