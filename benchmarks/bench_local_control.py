@@ -129,7 +129,7 @@ def make_pinocchio_step():
         J = pin.getJointJacobian(model, data, end_id, lwa) * sign
         Jm = pin.getJointJacobian(model, data, mid_id, lwa)[:3] * sign
         Hs = pin.getJointKinematicHessian(model, data, end_id, lwa)
-        # column-major memory under a C-order shape (see STYLE.md)
+        # column-major memory under a C-order shape
         dJ = np.asarray(Hs).reshape(9, 9, 6)  # [k, i, a] = ∂J[a, i]/∂q_k
         dJ = dJ * sign[None, :, None] * sign[:, None, None]
         p = data.oMi[end_id].translation

@@ -12,7 +12,7 @@ from snakeshape.kinematics.deforming import DeformingPart
 
 SPEC = Path(__file__).resolve().parents[2] / "examples" / "preview" / "paper-4-1.toml"
 
-# METHOD §7 reference kinematic run, with the tolerance the method note asks for
+# docs/method.md §7 reference kinematic run, with the tolerance it asks for
 REFERENCE = {
     "max_position_error_m": 6.5e-5,
     "max_orientation_error_rad": 2.7e-5,

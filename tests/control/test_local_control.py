@@ -11,7 +11,7 @@ from snakeshape.kinematics.so3 import exp_so3, log_so3
 
 
 def _psi_c():
-    """METHOD §7's bump on joints 6-14: ψ8, ψ10, ψ12 = 0.25, -0.5, 0.25; ψ7, ψ11 = ±0.05."""
+    """docs/method.md §7's bump on joints 6-14: ψ8, ψ10, ψ12 = 0.25, -0.5, 0.25; ψ7, ψ11 = ±0.05."""
     q = np.zeros(9)
     q[[2, 4, 6]] = [0.25, -0.5, 0.25]
     q[[1, 5]] = [0.05, -0.05]

@@ -139,7 +139,7 @@ def test_saturation_counted_and_reported(robot):
 
 
 def test_method_fit_error_figure(robot):
-    """METHOD §3: κ_y = 1.5 sin(2πs/1.2), κ_p = 0.8 cos(2πs/0.9): ~4.6 mm max, 2.5 mm mean."""
+    """docs/method.md §3: κ_y = 1.5 sin(2πs/1.2), κ_p = 0.8 cos(2πs/0.9): ~4.6 / 2.5 mm."""
     fn = lambda s: (1.5 * np.sin(2 * np.pi * s / 1.2), 0.8 * np.cos(2 * np.pi * s / 0.9))  # noqa: E731
     c = Curve([FunctionPiece(robot.body_length, fn)])
     psi = joint_angles(c, robot, robot.body_length)

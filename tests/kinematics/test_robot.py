@@ -41,7 +41,8 @@ def test_bad_params_name_the_field(kwargs, field):
 def test_unknown_preset_and_keys():
     with pytest.raises(SnakeshapeError, match="unknown robot preset"):
         preset_robot("nope")
-    with pytest.raises(ConfigError, match=r"robot: unknown key\(s\) \['n_wheel'\]; allowed: .*preset"):
+    msg = r"robot: unknown key\(s\) \['n_wheel'\]; allowed: .*preset"
+    with pytest.raises(ConfigError, match=msg):
         robot_from_spec({"n_wheel": 3})
 
 

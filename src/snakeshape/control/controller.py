@@ -5,7 +5,7 @@ measured joint angles and the operator's head command and returns the full comma
 (joint targets, wheel motor speeds, mode). It keeps no global state; everything
 lives in the instance and is reported in the :class:`Command`.
 
-Local mode (METHOD §4, §4b): the leading part is frozen; the deforming part
+Local mode (docs/method.md §4, §4b): the leading part is frozen; the deforming part
 integrates ``ψ_cmd += Δt·u(ψ_measured)`` (integral action against sag) inside a
 safety band around the measurement; the trailing part follows the stored curve
 shifted by ``σ_t = l·min(2t/T, 2)``; wheels follow the general wheel rule.
@@ -108,7 +108,7 @@ class SnakeController:
         """Switch to local body shape control of ``part``.
 
         A shape target point below Σ_base's xy-plane drives the middle joint into
-        the floor (METHOD §4b); it is refused unless ``force``.
+        the floor (docs/method.md §4b); it is refused unless ``force``.
         """
         if part.robot != self.robot:
             raise SnakeshapeError("the deforming part was made for another robot")

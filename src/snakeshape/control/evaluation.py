@@ -4,7 +4,7 @@
 ``V1 = (1/n_c) Σ f(ψ_th, |ψ_i|)``, ``f(x, y) = (y - x)^3`` for ``x < y`` (Eq. 19, 22),
 ``V2 = 1/det(J J^T)`` (Eq. 20), ``V3 = d_c^2`` (Eq. 21), ``d_c`` the distance from
 the middle joint to the shape target point ``p_st`` (in Σ_base). All gradients are
-analytic (METHOD §5) and tested against finite differences.
+analytic (docs/method.md §5) and tested against finite differences.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from snakeshape.kinematics.so3 import cross_rows
 class EvaluationWeights:
     """Weights and threshold of Eq. 18-22.
 
-    ``psi_th`` is not given in the paper; 0.5 rad works (METHOD §5). The paper's
+    ``psi_th`` is not given in the paper; 0.5 rad works (docs/method.md §5). The paper's
     experiments use ``a = (1.5, 0, 2.0)`` although the text asks ``a2 > 0``; both work.
     """
 
@@ -66,7 +66,7 @@ def v1_and_grad(psi_c: np.ndarray, psi_th: float) -> tuple[float, np.ndarray]:
 
 
 def v2_and_grad(state: PartState, damping: float = 0.0) -> tuple[float, np.ndarray]:
-    """Eq. 20 and its gradient ∂V2/∂ψ_k = -2 V2 tr(J† ∂J/∂ψ_k) (METHOD §5).
+    """Eq. 20 and its gradient ∂V2/∂ψ_k = -2 V2 tr(J† ∂J/∂ψ_k) (docs/method.md §5).
 
     Computed in O(n_c) without forming ∂J: with G = (J J^T + λ²I)^{-1} J,
     ``tr(G^T ∂J_k) = a_k · Σ_{i≥k}(J_v,i × G_v,i + a_i × G_w,i) + J_v,k · Σ_{i<k}(G_v,i × a_i)``.

@@ -423,7 +423,7 @@ def damped_pinv(J, sigma_eps, damping_max):
 
 @njit(cache=True)
 def evaluation(psi, ch, J, pinv, params, targets):
-    """V (Eq. 18-22) and η = ∇V (Eq. 10); ∇V2 in O(n) from G (METHOD §5)."""
+    """V (Eq. 18-22) and η = ∇V (Eq. 10); ∇V2 in O(n) from G (docs/method.md §5)."""
     prm = params[0]
     r, axes = ch.r, ch.axes
     n = psi.size

@@ -1,4 +1,4 @@
-"""Local body shape control law (paper Eq. 7-11, METHOD §4).
+"""Local body shape control law (paper Eq. 7-11, docs/method.md §4).
 
 ``u = J†(ν_d + K e) + k_v (I - J†J) η`` (Eq. 7-9), η = ∇V (Eq. 10), with the pose
 error on SO(3): ``e = [p_d - p; log(R_d R^T)^∨]`` and the feed-forward
@@ -40,7 +40,7 @@ class LocalSettings:
         T: duration of the target trajectory [s] (Eq. 15).
         sigma_eps: σ_min below which damping starts.
         damping_max: λ at a singular configuration.
-        safety_band: largest |ψ_cmd - ψ_measured| kept [rad] (METHOD §4b).
+        safety_band: largest |ψ_cmd - ψ_measured| kept [rad] (docs/method.md §4b).
         switch_back_after: seconds after which the controller resumes shape shift
             by itself (None: only when told).
         extra_targets: further shape target points ``((joint, (x, y, z)), ...)``:

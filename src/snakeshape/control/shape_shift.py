@@ -3,7 +3,7 @@
 * :func:`joint_angles` evaluates Eq. 3-4 on any curvature source, exactly for
   piecewise-constant and analytic pieces.
 * :func:`wheel_speed_factors` gives the Eq. 5 factors ``1 ∓ l_w κ_y(s_j)``.
-* :class:`ShapeShift` is the propagation loop of METHOD §3: each control period
+* :class:`ShapeShift` is the propagation loop of docs/method.md §3: each control period
   the operator gives ``v_c`` and the head curvature; ``s_h`` advances, the command
   is written onto the curve behind the head, and the body slides along it.
 """
@@ -53,7 +53,7 @@ def wheel_arclengths(robot: RobotParams, s_head: float) -> np.ndarray:
 
 
 def wheel_yaw_curvature(source: CurvatureSource, robot: RobotParams, s_head: float) -> np.ndarray:
-    """κ_y at each wheel as the mean over the wheel's window (METHOD §3).
+    """κ_y at each wheel as the mean over the wheel's window (docs/method.md §3).
 
     Wheel j < n: mean over [s_j - 2l, s_j + 2l] (= -(ψ_{2j-1} + ψ_{2j+1})/4l on an
     Eq. 17 curve); tail wheel: mean over [s_n, s_n + 2l] (= -ψ_{2n-1}/2l). This is
@@ -99,7 +99,7 @@ def wheel_motor_speeds(
 ) -> np.ndarray:
     """Motor angular speeds [rad/s] from rolling speeds [m/s], shape ``(n, 2)``.
 
-    The motor turns the wheel relative to its link (METHOD §3): rolling speed / r_w
+    The motor turns the wheel relative to its link (docs/method.md §3): rolling speed / r_w
     minus the link's pitch rate about the axle.
     """
     return rolling_speed / robot.wheel_radius - link_pitch_rate[:, None]
@@ -122,7 +122,7 @@ class ShapeShiftCommand(NamedTuple):
 
 
 class ShapeShift:
-    """Head-motion propagation along a stored curve (METHOD §3).
+    """Head-motion propagation along a stored curve (docs/method.md §3).
 
     Args:
         robot: robot parameters.

@@ -1,4 +1,4 @@
-"""Target trajectory of the control point (paper Eq. 12-16, METHOD §4).
+"""Target trajectory of the control point (paper Eq. 12-16, docs/method.md §4).
 
 At t = 0, in Σ_base: ``p0`` = rear-end joint 2b, ``p_mid`` = joint 2b-1,
 ``p_end`` = joint 2b-2; ``R0`` = Σ_end, ``R_end`` = the frame at joint 2b-2 built

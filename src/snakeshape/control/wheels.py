@@ -1,4 +1,4 @@
-"""General wheel rule for local body shape control (METHOD §3, all modes).
+"""General wheel rule for local body shape control (docs/method.md §3, all modes).
 
 A wheel's rolling speed is its axle centre's velocity along the link's x axis
 (toward the head), minus/plus ``l_w`` times the link's yaw rate for left/right;

@@ -311,7 +311,7 @@ class Curve:
         """Integrate Eq. 1 and return points and frames at sorted samples ``s``.
 
         ``c(s[0]) = 0`` and ``R(s[0]) = I``. Where the curvature is constant between
-        two samples the step is the exact exponential ``R exp(Δ[ω]x)`` (METHOD §2);
+        two samples the step is the exact exponential ``R exp(Δ[ω]x)`` (docs/method.md §2);
         elsewhere sub-steps no longer than ``step`` use the exact integral of each
         sub-step's curvature (a second-order Magnus step).
         """

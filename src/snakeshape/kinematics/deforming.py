@@ -1,4 +1,4 @@
-"""The deforming part and its kinematics in Σ_base (paper Sect. 3.2, Eq. 6; METHOD §4).
+"""The deforming part and its kinematics in Σ_base (paper Sect. 3.2, Eq. 6; docs/method.md §4).
 
 The deforming part runs from the pitch joint of its front-end wheel ``a`` to the
 pitch joint of its rear-end wheel ``b``: joints ``2a..2b``, ``n_c = 2(b-a)+1``.
@@ -22,7 +22,7 @@ from snakeshape.kinematics.robot import RobotParams
 from snakeshape.kinematics.so3 import cross_rows
 
 F_BASE = np.diag([-1.0, -1.0, 1.0])
-"""Σ_base = R_{2a} F_BASE in the world (x toward the tail, y right, z up); METHOD §4."""
+"""Σ_base = R_{2a} F_BASE in the world (x toward the tail, y right, z up); docs/method.md §4."""
 
 
 @dataclass(frozen=True)
@@ -193,7 +193,7 @@ def part_state(part: DeformingPart, psi_c: np.ndarray) -> PartState:
 
 
 def jacobian_derivative(state: PartState) -> np.ndarray:
-    """∂J/∂ψ as ``(n_c, 6, n_c)``: ``dJ[k] = ∂J/∂ψ_k`` (METHOD §5).
+    """∂J/∂ψ as ``(n_c, 6, n_c)``: ``dJ[k] = ∂J/∂ψ_k`` (docs/method.md §5).
 
     For k ≤ i: ∂J_i/∂ψ_k = [a_k × J_v,i; a_k × a_i]; for k > i: [a_i × J_v,k; 0].
     """

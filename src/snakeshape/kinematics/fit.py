@@ -1,4 +1,4 @@
-"""Fit quality: how well the discrete body approximates a curve (METHOD §3)."""
+"""Fit quality: how well the discrete body approximates a curve (docs/method.md §3)."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def fit_error(robot: RobotParams, psi: ArrayLike, curve: Curve, s_head: float) -
     """Deviation of the body with angles ``psi`` from ``curve`` with the head at ``s_head``.
 
     The body's head, joints and tail are compared with ``c(s_h - i l)``,
-    i = 0..2n, after the best rigid alignment (METHOD §3): placing the head on the
+    i = 0..2n, after the best rigid alignment (docs/method.md §3): placing the head on the
     curve without aligning shows a drift that is an artefact, not a fit error.
     """
     body = forward_kinematics(robot, psi).points

@@ -1,4 +1,4 @@
-"""Rebuild the target curve from joint angles (paper Eq. 17, METHOD §6)."""
+"""Rebuild the target curve from joint angles (paper Eq. 17, docs/method.md §6)."""
 
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ head, odd joints are yaw and even joints pitch. Active wheel pair ``j`` (j = 1..
 is coaxial with pitch joint ``2j``; wheel pair ``n`` sits at the tail; a passive,
 low-friction dummy pair sits at the head.
 
-Frames (METHOD §1): link ``k`` runs from joint ``k-1`` to joint ``k`` (joint 0 is
+Frames (docs/method.md §1): link ``k`` runs from joint ``k-1`` to joint ``k`` (joint 0 is
 the head point); its frame has x toward the head, y left, z up when the body lies
 straight. ``R_{k+1} = R_k Rz(ψ_k)`` (odd k) or ``R_k Ry(ψ_k)`` (even k), and
 ``P_k = P_{k-1} - l R_k e_x``.
@@ -182,7 +182,7 @@ def forward_kinematics(
     head_position: ArrayLike = (0.0, 0.0, 0.0),
     head_rotation: ArrayLike | None = None,
 ) -> BodyPose:
-    """Pose of every link, joint and wheel axle (METHOD §1 frames).
+    """Pose of every link, joint and wheel axle (docs/method.md §1 frames).
 
     Args:
         robot: robot parameters.

@@ -3,7 +3,7 @@
 A :class:`CurvatureTrack` holds κ_y(s), κ_p(s) as constant cells between edges,
 plus their running integrals at the edges, so every Eq. 3 window integral is one
 linear interpolation (exact for piecewise-constant curvature). Beyond its ends the
-track continues with its end values (METHOD §3: a reversing head extends the tail
+track continues with its end values (docs/method.md §3: a reversing head extends the tail
 with its last value).
 
 The head writes onto it (:meth:`write_head`), the tail end is dropped

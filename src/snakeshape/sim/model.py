@@ -2,11 +2,11 @@
 
 Bodies: link 1 (the head) carries a free joint; link k+1 is a child of link k,
 hinged at joint k (yaw about z for odd k, pitch about y for even k), so the
-MuJoCo joint angle equals ψ_k of METHOD §1. Each body's origin is its head-end
+MuJoCo joint angle equals ψ_k of docs/method.md §1. Each body's origin is its head-end
 joint, x toward the head. Active wheel pair j hangs on link 2j+1 at joint 2j
 (tail pair on link 2n at the tail point); the passive dummy pair on link 1.
 
-Physical choices (see :class:`SimParams`) follow SIMULATION.md, where each was
+Physical choices (see :class:`SimParams`) follow docs/simulation.md, where each was
 measured on this robot: implicitfast + elliptic cone (impratio 10) + Newton with
 sparse Jacobians at 5 ms; position servos for joints, velocity servos with a
 torque limit for wheels (what makes a stuck state possible).
@@ -25,7 +25,7 @@ from snakeshape.sim.terrain import Terrain
 
 @dataclass(frozen=True)
 class SimParams:
-    """Physical parameters of the twin (defaults: SIMULATION.md's working set).
+    """Physical parameters of the twin (defaults: docs/simulation.md's working set).
 
     Attributes:
         timestep: physics step [s] (10 substeps per 0.05 s control period).

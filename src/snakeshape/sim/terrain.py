@@ -1,4 +1,4 @@
-"""Terrains as lists of boxes on a floor (boxes, not height fields: SIMULATION.md)."""
+"""Terrains as lists of boxes on a floor (boxes, not height fields: docs/simulation.md)."""
 
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ def random_belly_obstacles(
     box is centred under a joint drawn from ``first_joint..last_joint`` (two boxes at
     least 4 joints apart, with probability ``two_probability``), with a random
     height and length (shorter than ~70 mm so neighbouring wheels cannot reach the
-    corner: a genuine stuck state, SIMULATION.md). Deterministic per ``seed``.
+    corner: a genuine stuck state, docs/simulation.md). Deterministic per ``seed``.
     """
     require_positive("link_length", link_length)
     if not 1 <= first_joint <= last_joint:
