@@ -10,15 +10,17 @@ from pathlib import Path
 import numpy as np
 
 from snakeshape.errors import SimulationError, SnakeshapeError
+from snakeshape.signals import exit_code, terminate_as_interrupt
 
 
 def _cmd_curve(args: argparse.Namespace) -> int:
     from snakeshape.config.specs import load_curve_spec
     from snakeshape.control.shape_shift import joint_angles, saturate, wheel_speed_factors
-    from snakeshape.io import prepare_out, write_json
+    from snakeshape.io import check_out, prepare_out, write_json
     from snakeshape.kinematics.fit import fit_error
     from snakeshape.report.figures import curve_figure
 
+    check_out(args.out)
     spec = load_curve_spec(args.spec)
     out = prepare_out(args.out)
     robot = spec.robot
@@ -55,7 +57,7 @@ def _cmd_curve(args: argparse.Namespace) -> int:
 def _cmd_preview(args: argparse.Namespace) -> int:
     from snakeshape.autonomy.preview import preview
     from snakeshape.config.specs import load_preview_spec
-    from snakeshape.io import prepare_out, write_json
+    from snakeshape.io import check_out, prepare_out, write_json
     from snakeshape.kinematics.robot import forward_kinematics
     from snakeshape.report.figures import (
         body_before_after_figure,
@@ -64,6 +66,7 @@ def _cmd_preview(args: argparse.Namespace) -> int:
         v2_dc_figure,
     )
 
+    check_out(args.out)
     spec = load_preview_spec(args.spec)
     out = prepare_out(args.out)
     res = preview(
@@ -99,7 +102,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.list:
         for name, path in sorted(builtin_scenarios().items()):
-            from snakeshape.kinematics.robot import load_toml_file
+            from snakeshape.config.toml import load_toml_file
 
             desc = " ".join(str(load_toml_file(path).get("description", "")).split())
             print(f"{name:<16s} {desc if len(desc) <= 100 else desc[:97] + '...'}")
@@ -107,15 +110,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.scenario is None or args.out is None:
         raise SnakeshapeError("run needs SCENARIO and --out DIR (or --list)")
     from snakeshape.experiments.runner import run_scenario
-    from snakeshape.io import prepare_out
+    from snakeshape.io import check_out, prepare_out
     from snakeshape.report.run_report import write_report
 
+    check_out(args.out)
     scenario = load_scenario(args.scenario)
     if (args.seed is not None or args.method is not None) and scenario.autonomy is None:
         raise SnakeshapeError(f"--seed and --method apply to field scenarios, not {scenario.name}")
     if args.seed is not None:
         from snakeshape.experiments.seeding import field_scenario
 
+        if args.seed < 0:
+            raise SnakeshapeError(f"--seed must be an integer ≥ 0, got {args.seed}")
         scenario = field_scenario(scenario, args.seed)
     if args.method is not None:
         from snakeshape.drivers.settings import check_method
@@ -123,11 +129,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         check_method(args.method)
     out = prepare_out(args.out)
     try:
-        result = run_scenario(
-            scenario, out, video=not args.no_video, progress=not args.quiet,
-            recovery=not args.no_recovery, method=args.method,
-        )  # fmt: skip
-    except (SimulationError, KeyboardInterrupt):
+        with terminate_as_interrupt():
+            result = run_scenario(
+                scenario, out, video=not args.no_video, progress=not args.quiet,
+                recovery=not args.no_recovery, method=args.method,
+            )  # fmt: skip
+    except (SimulationError, SnakeshapeError, KeyboardInterrupt):
         print(f"snakeshape run: the log so far is in {out}/log.csv, {out}/metrics.json",
               file=sys.stderr)  # fmt: skip
         raise
@@ -158,6 +165,10 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
     from snakeshape.kinematics.robot import robot_from_spec
     from snakeshape.sim.model import build_mjcf
 
+    if args.scenario and args.robot:
+        raise SnakeshapeError(
+            "--robot and --scenario exclude each other: a scenario names its own robot"
+        )
     if args.scenario:
         from snakeshape.experiments.scenario import load_scenario
 
@@ -227,9 +238,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (SnakeshapeError, SimulationError) as exc:
         print(f"snakeshape {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print(f"snakeshape {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return exit_code(exc)
 
 
 if __name__ == "__main__":

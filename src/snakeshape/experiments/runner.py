@@ -63,8 +63,6 @@ def autonomy_for(sc: Scenario, method: str | None) -> AutonomySettings:
     if sc.autonomy is None:
         raise SnakeshapeError(f"scenario {sc.name} has no [autonomy] table")
     a = sc.autonomy
-    if not isinstance(a, AutonomySettings):  # a raw table (scenario loader of 0.1)
-        a = _legacy_autonomy(a)
     return replace(a, method=check_method(method)) if method is not None else a
 
 
@@ -146,20 +144,3 @@ def run_scenario(
         if out is not None:
             write_json(out / "metrics.json", metrics.to_json())
     return RunResult(metrics, log, spans, vid.path if vid is not None else None)
-
-
-def _legacy_autonomy(table: dict) -> AutonomySettings:
-    from snakeshape.autonomy.planner import PlannerSettings
-    from snakeshape.autonomy.stuck import StuckRule
-    from snakeshape.config.specs import local_settings_from_table
-    from snakeshape.drivers.operator import OperatorSettings
-
-    t = dict(table)
-    rule = StuckRule(**t.pop("rule", {}))
-    op = OperatorSettings(**t.pop("operator", {}))
-    pl = dict(t.pop("planner", {}))
-    base = local_settings_from_table(pl.pop("local", {}), "autonomy.planner.local")
-    for k in ("spans", "heights"):
-        if k in pl:
-            pl[k] = tuple(pl[k])
-    return AutonomySettings(rule=rule, planner=PlannerSettings(base=base, **pl), operator=op, **t)
