@@ -167,29 +167,53 @@ class ShapeShift:
         self._offsets = np.concatenate([sj - l, sj + l, lo_w, hi_w, lo_l, hi_l])
         nj, nw = r.n_joints, r.n_wheels
         self._cuts = np.cumsum([nj, nj, nw, nw, nw])
-        self._w_len = hi_w - lo_w
-        self._yaw = np.arange(nj) % 2 == 0
         self._query = np.empty_like(self._offsets)
+        # linear maps from the running integrals at the query points to the outputs
+        q = self._offsets.size
+        a, b, c, d, e = self._cuts
+        My = np.zeros((nj + 2 * nw, q))
+        Mp = np.zeros((nj + 2 * nw, q))
+        for j in range(nj):
+            M = My if j % 2 == 0 else Mp  # 0-based even index = odd joint = yaw
+            M[j, j], M[j, a + j] = 1.0, -1.0  # ψ = -∫κ over [s_j - l, s_j + l]
+        w_len = hi_w - lo_w
+        for i in range(nw):
+            My[nj + i, c + i], My[nj + i, b + i] = 1.0 / w_len[i], -1.0 / w_len[i]
+            Mp[nj + nw + i, e + i], Mp[nj + nw + i, d + i] = 1.0 / l, -1.0 / l
+        self._My, self._Mp = My, Mp
+        self._nj, self._nw, self._inv_rw = nj, nw, 1.0 / r.wheel_radius
+        self._lim = r.joint_limits.copy()
+        self._neg_lim = -self._lim
+        self._lw_over_rw = r.wheel_offset / r.wheel_radius
 
     def current(self, v_c: float = 0.0) -> ShapeShiftCommand:
         """The command for the current ``s_h`` at head speed ``v_c`` (no advance).
 
         Joint angles by Eq. 3, wheel rolling speeds by Eq. 5 (window-mean κ_y),
         motor speeds by :func:`wheel_motor_speeds` with the link pitch rate
-        ``v_c ×`` mean κ_p over the wheel's link.
+        ``v_c ×`` mean κ_p over the wheel's link. The window edges are evaluated in
+        one interpolation pass; the returned arrays are fresh (not reused).
         """
         np.add(self._offsets, self.s_head, out=self._query)
         fy, fp = self.track.cumulative(self._query)
-        a, b, c, d, e = self._cuts
-        psi_raw = np.where(self._yaw, fy[:a] - fy[a:b], fp[:a] - fp[a:b])
-        ky = (fy[c:d] - fy[b:c]) / self._w_len
-        kp_link = (fp[e:] - fp[d:e]) / self.robot.link_length
-        psi, over = saturate(self.robot, psi_raw)
-        lw = self.robot.wheel_offset
-        roll = np.empty((self.robot.n_wheels, 2))
-        roll[:, 0] = (1.0 - lw * ky) * v_c
-        roll[:, 1] = (1.0 + lw * ky) * v_c
-        speeds = wheel_motor_speeds(self.robot, roll, kp_link * v_c)
+        # [ψ_raw (Eq. 3), window-mean κ_y at wheels, mean κ_p over wheel links] at once
+        z = self._My @ fy
+        z += self._Mp @ fp
+        nj, nw = self._nj, self._nw
+        psi = z[:nj].copy()
+        over = np.abs(psi) > self._lim
+        np.minimum(psi, self._lim, out=psi)
+        np.maximum(psi, self._neg_lim, out=psi)
+        ky = z[nj : nj + nw]
+        kp_link = z[nj + nw :]
+        # Eq. 5 rolling speeds / r_w minus the link pitch rate (wheel_motor_speeds)
+        speeds = np.empty((nw, 2))
+        np.multiply(kp_link, -v_c, out=speeds[:, 0])
+        speeds[:, 0] += v_c * self._inv_rw
+        speeds[:, 1] = speeds[:, 0]
+        ky *= self._lw_over_rw * v_c
+        speeds[:, 0] -= ky
+        speeds[:, 1] += ky
         return ShapeShiftCommand(psi, speeds, over, self.s_head)
 
     def step(

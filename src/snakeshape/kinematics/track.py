@@ -111,20 +111,37 @@ class CurvatureTrack:
         return self._ky[self._lo + i], self._kp[self._lo + i]
 
     def cumulative(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """Running integrals ``F(s)`` (relative to an arbitrary origin), extrapolated linearly."""
+        """Running integrals ``F(s)`` (relative to an arbitrary origin), extrapolated linearly.
+
+        Beyond the head end the curve continues with its last curvature: a virtual
+        edge past the largest query (in the buffer's spare slot) lets one
+        interpolation pass cover it.
+        """
         s = np.asarray(s, dtype=float)
         lo, hi = self._lo, self._hi
-        e = self._e[lo : hi + 1]
-        fy = np.interp(s, e, self._fy[lo : hi + 1])
-        fp = np.interp(s, e, self._fp[lo : hi + 1])
-        below = s < e[0]
-        above = s > e[-1]
-        if below.any():
+        top = hi + 1
+        if not s.size:
+            return s.copy(), s.copy()
+        smax = float(np.maximum.reduce(s))
+        if hi + 1 < self._e.size:
+            e_hi = self._e[hi]
+            if smax > e_hi:
+                d = smax - e_hi
+                self._e[hi + 1] = smax
+                self._fy[hi + 1] = self._fy[hi] + self._ky[hi - 1] * d
+                self._fp[hi + 1] = self._fp[hi] + self._kp[hi - 1] * d
+                top = hi + 2
+        e = self._e[lo:top]
+        fy = np.interp(s, e, self._fy[lo:top])
+        fp = np.interp(s, e, self._fp[lo:top])
+        if float(np.minimum.reduce(s)) < e[0]:
+            below = s < e[0]
             fy = np.where(below, self._fy[lo] + self._ky[lo] * (s - e[0]), fy)
             fp = np.where(below, self._fp[lo] + self._kp[lo] * (s - e[0]), fp)
-        if above.any():
-            fy = np.where(above, self._fy[hi] + self._ky[hi - 1] * (s - e[-1]), fy)
-            fp = np.where(above, self._fp[hi] + self._kp[hi - 1] * (s - e[-1]), fp)
+        if smax > e[-1]:
+            above = s > e[-1]
+            fy = np.where(above, self._fy[hi] + self._ky[hi - 1] * (s - self._e[hi]), fy)
+            fp = np.where(above, self._fp[hi] + self._kp[hi - 1] * (s - self._e[hi]), fp)
         return fy, fp
 
     def window_integrals(self, lo: ArrayLike, hi: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
