@@ -1,49 +1,213 @@
-"""Success-rate study over many seeded step fields, in parallel and resumable.
+"""Success-rate study over many seeded step fields, on local processes or Ray; resumable.
 
-Each trial (method, seed) runs :func:`~snakeshape.experiments.runner.run_scenario` without
-video in a worker process and writes ``trials/<method>-<seed>.json`` when it
-finishes (written to a temporary name and renamed, so a file is whole or absent).
-Starting the same study again skips the trials already on disk: a crashed or
-interrupted study keeps what finished and picks up where it stopped. Runs are
-deterministic per seed (MuJoCo on one thread, no random state outside the field).
+A trial (method, seed) is ``run_scenario(field_scenario(scenario, seed), video=False,
+method=method).metrics.to_json()`` plus the seed, run by a
+:mod:`~snakeshape.experiments.backends` backend. The driver writes
+``trials/<method>-<seed>.json`` as each trial finishes (atomically: a file is whole
+or absent), so a crashed or interrupted study keeps what finished and the same
+command picks up where it stopped, whatever the backend. A trial whose worker died
+on every try is recorded in ``trials/<method>-<seed>.lost.json`` with the reason and
+run again next time. Runs are deterministic per seed (MuJoCo on one thread, no
+random state outside the field), so a trial's JSON is the same, apart from the
+wall-clock fields, whichever backend and however many workers ran it.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections import Counter
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from snakeshape.drivers.settings import METHODS, check_method
 from snakeshape.errors import SimulationError, SnakeshapeError
-from snakeshape.experiments.runner import run_scenario
-from snakeshape.experiments.scenario import load_scenario
-from snakeshape.experiments.seeding import field_scenario
-from snakeshape.io import write_json
+from snakeshape.experiments.backends import Done, Progress, check_backend, make_backend, run_tasks
+from snakeshape.experiments.stats import paired_comparison, wilson
+from snakeshape.io import check_out, prepare_out, write_json
+
+#: Fields of a trial's JSON that depend on the machine's speed, not on the trial.
+WALL_CLOCK_FIELDS = ("wall_seconds", "real_time_factor")
+#: ``<method>-<seed>[:<marker file>]``: the worker running that trial exits (code 86)
+#: mid-trial; with a marker file only the first time (tests of worker death).
+EXIT_HOOK_ENV = "SNAKESHAPE_TEST_TRIAL_EXIT"
 
 
-def _trial(scenario: str, method: str, seed: int) -> dict[str, Any]:
-    base = load_scenario(scenario)
-    sc = field_scenario(base, seed)
+class TrialSpec(NamedTuple):
+    """Everything a worker needs: the parsed scenario document, not a path, so a
+    cluster node needs no copy of the file."""
+
+    data: dict[str, Any]
+    name: str
+    method: str
+    seed: int
+    exit_hook: str | None = None
+
+
+class _ExitMidTrial:
+    """Observer that ends the worker process at step 5 (see :data:`EXIT_HOOK_ENV`)."""
+
+    def start(self, robot: Any, ctl: Any, reading: Any) -> None:
+        pass
+
+    def record(self, k: int, *args: Any) -> None:
+        if k == 5:
+            os._exit(86)
+
+    def close(self, error: str | None) -> None:
+        pass
+
+
+def _exit_requested(spec: TrialSpec) -> bool:
+    if not spec.exit_hook:
+        return False
+    key, _, marker = spec.exit_hook.partition(":")
+    if key != trial_key(spec.method, spec.seed):
+        return False
+    if not marker:
+        return True
     try:
-        m = run_scenario(sc, None, video=False, method=method).metrics.to_json()
+        with open(marker, "x"):
+            return True
+    except FileExistsError:
+        return False
+
+
+def run_trial(spec: TrialSpec) -> dict[str, Any]:
+    """One trial's JSON: the run's metrics plus ``seed`` (a simulation error is a result)."""
+    from snakeshape.experiments.runner import run_scenario
+    from snakeshape.experiments.scenario import scenario_from_dict
+    from snakeshape.experiments.seeding import field_scenario
+
+    sc = field_scenario(scenario_from_dict(spec.data, spec.name), spec.seed)
+    extra = (_ExitMidTrial(),) if _exit_requested(spec) else ()
+    try:
+        res = run_scenario(sc, None, video=False, method=spec.method, extra_observers=extra)
+        m = res.metrics.to_json()
     except SimulationError as exc:
-        m = {"method": method, "outcome": "failed", "crossed": False,
-             "failure_cause": "simulation error", "error": str(exc), "stuck_events": 0,
-             "recoveries": 0}  # fmt: skip
-    m["seed"] = seed
+        m = {"scenario": sc.name, "kind": "field", "method": spec.method, "outcome": "error",
+             "success": False, "crossed": False, "failure_cause": "simulation error",
+             "error": str(exc), "stuck_events": 0, "recoveries": 0}  # fmt: skip
+    m["seed"] = spec.seed
     return m
 
 
-def _write_atomic(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".tmp")
-    write_json(tmp, data)
-    os.replace(tmp, path)
+def trial_key(method: str, seed: int) -> str:
+    return f"{method}-{seed}"
+
+
+def scenario_source(scenario: str) -> tuple[dict[str, Any], str]:
+    """The TOML document and default name of a scenario (built-in name or path), validated."""
+    from snakeshape.config.reader import in_file
+    from snakeshape.config.toml import load_toml_file
+    from snakeshape.experiments.scenario import builtin_scenarios, load_scenario, scenario_from_dict
+
+    known = builtin_scenarios()
+    path = known.get(scenario, Path(scenario))
+    load_scenario(scenario)  # the loader's own messages for unknown names and bad files
+    data = load_toml_file(path)
+    base = in_file(path.name, lambda: scenario_from_dict(data, path.stem))
+    if base.autonomy is None:
+        raise SnakeshapeError(f"scenario {scenario!r} has no [autonomy] table: nothing to study")
+    return data, path.stem
+
+
+def digest(obj: Any) -> str:
+    """A short stable hash of a JSON-able object (to tell whether a folder holds this plan)."""
+    text = json.dumps(obj, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def check_plan(out: Path, name: str, plan: dict[str, Any]) -> None:
+    """Refuse to resume into ``out`` if its ``name`` file describes another plan."""
+    p = out / name
+    if not p.exists():
+        return
+    try:
+        old = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    for k in plan:
+        if k in old and old[k] != plan[k] and k.endswith("digest"):
+            raise SnakeshapeError(
+                f"--out {out} holds trials of another {name.split('.')[0]} "
+                f"({k} differs in {p}); give a new --out folder"
+            )
+
+
+def check_seed(name: str, seed: Any) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SnakeshapeError(f"{name} must be an integer ≥ 0, got {seed!r}")
+    return seed
+
+
+def check_methods(methods: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(methods, str) or not methods:
+        raise SnakeshapeError(f"--methods needs at least one of {list(METHODS)}, got none")
+    for m in methods:
+        check_method(m)
+    if len(set(methods)) != len(methods):
+        raise SnakeshapeError(f"--methods lists a method twice: {list(methods)}")
+    return tuple(methods)
+
+
+def run_trial_set(
+    jobs: dict[str, TrialSpec],
+    tdir: Path,
+    backend: str = "process",
+    workers: int = 1,
+    retries: int = 2,
+    address: str | None = None,
+    label: str = "study",
+    progress: bool = True,
+    before_start: Callable[[], None] | None = None,
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+    """Run the jobs (relative key → spec) missing from ``tdir``; return (results, lost).
+
+    ``tdir / f"{key}.json"`` is written as each trial ends; a lost trial goes to
+    ``{key}.lost.json`` (and is run again by the next call). ``before_start`` runs
+    once the backend is up, before anything is written.
+    """
+    todo = [k for k in jobs if not (tdir / f"{k}.json").exists()]
+    lost: dict[str, dict[str, Any]] = {}
+    if todo:
+        bk = make_backend(backend, workers, retries, address)
+        try:
+            if before_start is not None:
+                before_start()
+            for sub in {Path(k).parent for k in todo}:
+                (tdir / sub).mkdir(parents=True, exist_ok=True)
+        except BaseException:
+            bk.close()
+            raise
+
+        def keep(done: Done) -> None:
+            spec = jobs[done.key]
+            stale = tdir / f"{done.key}.lost.json"
+            if done.error is None:
+                write_json(tdir / f"{done.key}.json", done.value)
+                if stale.exists():
+                    stale.unlink()
+            else:
+                rec = {"method": spec.method, "seed": spec.seed, "error": done.error,
+                       "attempts": done.attempts, "backend": backend}  # fmt: skip
+                write_json(stale, rec)
+                lost[done.key] = rec
+
+        bar = Progress(label, len(jobs), len(jobs) - len(todo), progress)
+        run_tasks(bk, [(k, run_trial, (jobs[k],)) for k in todo], keep, bar)
+    elif before_start is not None:
+        before_start()
+    results = {}
+    for k in jobs:
+        p = tdir / f"{k}.json"
+        if p.exists():
+            results[k] = json.loads(p.read_text(encoding="utf-8"))
+    return results, lost
 
 
 def run_study(
@@ -52,63 +216,67 @@ def run_study(
     seed: int,
     workers: int,
     out: Path,
-    methods: tuple[str, ...] = METHODS,
+    methods: Sequence[str] = METHODS,
     progress: bool = True,
+    backend: str = "process",
+    address: str | None = None,
+    retries: int = 2,
 ) -> dict[str, Any]:
-    """Run (or resume) the study and write ``summary.json``, ``summary.md``, ``study.png``."""
-    if not isinstance(trials, int) or trials <= 0:
-        raise SnakeshapeError(f"--trials must be a positive integer, got {trials}")
-    if not isinstance(workers, int) or workers <= 0:
-        raise SnakeshapeError(f"--workers must be a positive integer, got {workers}")
-    for m in methods:
-        check_method(m)
-    base = load_scenario(scenario)
-    if base.autonomy is None:
-        raise SnakeshapeError(f"scenario {scenario!r} has no [autonomy] table: nothing to study")
-    tdir = out / "trials"
-    tdir.mkdir(parents=True, exist_ok=True)
-    jobs = [(m, seed + i) for i in range(trials) for m in methods]
-    todo = [j for j in jobs if not (tdir / f"{j[0]}-{j[1]}.json").exists()]
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    """Run (or resume) the study; write ``summary.json``, ``summary.md``, ``trials.csv``,
+    ``study.png``. Every input is checked before anything is created."""
+    from snakeshape.experiments.study_figure import study_figure
+    from snakeshape.experiments.tables import study_rows, summary_table, write_table
 
-        bar = tqdm(total=len(jobs), initial=len(jobs) - len(todo), desc="study", unit="trial")
-    ex = ProcessPoolExecutor(max_workers=workers)
-    try:
-        pending = {ex.submit(_trial, scenario, m, s): (m, s) for m, s in todo}
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                m, s = pending.pop(f)
-                _write_atomic(tdir / f"{m}-{s}.json", f.result())
-                if bar is not None:
-                    bar.update(1)
-    except BaseException:
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
-    finally:
-        ex.shutdown(wait=True)
-        if bar is not None:
-            bar.close()
-    results = [json.loads((tdir / f"{m}-{s}.json").read_text()) for m, s in jobs]
-    summary = summarize(results, methods, scenario, trials, seed)
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials <= 0:
+        raise SnakeshapeError(f"--trials must be a positive integer, got {trials!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers <= 0:
+        raise SnakeshapeError(f"--workers must be a positive integer, got {workers!r}")
+    check_seed("--seed", seed)
+    methods = check_methods(methods)
+    check_backend(backend, address)
+    out = check_out(out)
+    data, name = scenario_source(scenario)
+    plan = {"scenario": scenario, "scenario_digest": digest(data)}
+    check_plan(out, "study.json", plan)
+    hook = os.environ.get(EXIT_HOOK_ENV) or None
+    seeds = [seed + i for i in range(trials)]
+    jobs = {trial_key(m, s): TrialSpec(data, name, m, s, hook) for s in seeds for m in methods}
+
+    def start() -> None:
+        prepare_out(out)
+        write_json(out / "study.json", {**plan, "methods": list(methods), "first_seed": seed,
+                                        "trials": trials})  # fmt: skip
+
+    results, lost = run_trial_set(jobs, out / "trials", backend, workers, retries, address,
+                                  "study", progress, start)  # fmt: skip
+    summary = summarize(list(results.values()), methods, scenario, trials, seed)
+    summary["lost"] = lost
+    summary["missing"] = sorted(set(jobs) - set(results) - set(lost))
     write_json(out / "summary.json", summary)
-    (out / "summary.md").write_text(summary_table(summary))
+    (out / "summary.md").write_text(summary_table(summary), encoding="utf-8")
+    write_table(out / "trials", study_rows(results))
     study_figure(out / "study.png", summary)
     return summary
 
 
-def summarize(results: list[dict[str, Any]], methods, scenario: str, trials: int, seed: int):
+def summarize(
+    results: list[dict[str, Any]], methods: Sequence[str], scenario: str, trials: int, seed: int
+) -> dict[str, Any]:
+    """Per-method counts with 95 % Wilson intervals, and each method against the first
+    on the seeds both ran (exact McNemar test, Newcombe interval of the difference)."""
     per: dict[str, Any] = {}
+    crossed_by: dict[str, dict[int, bool]] = {}
     for m in methods:
         rs = [r for r in results if r.get("method") == m]
         crossed = [r for r in rs if r.get("crossed")]
-        causes = Counter(r.get("failure_cause") for r in rs if not r.get("crossed"))
+        causes = Counter(str(r.get("failure_cause")) for r in rs if not r.get("crossed"))
+        ci = wilson(len(crossed), len(rs))
+        crossed_by[m] = {int(r["seed"]): bool(r.get("crossed")) for r in rs}
         per[m] = {
             "trials": len(rs),
             "crossed": len(crossed),
             "success_rate": len(crossed) / len(rs) if rs else 0.0,
+            "success_rate_ci95": [ci.low, ci.high],
             "stuck_events": int(sum(r.get("stuck_events", 0) for r in rs)),
             "recoveries": int(sum(r.get("recoveries", 0) for r in rs)),
             "recovered_then_crossed": sum(1 for r in crossed if r.get("recoveries", 0) > 0),
@@ -116,51 +284,14 @@ def summarize(results: list[dict[str, Any]], methods, scenario: str, trials: int
             if crossed else None,
             "failures": dict(sorted(causes.items(), key=lambda kv: -kv[1])),
         }  # fmt: skip
+    comparisons = {
+        f"{m} vs {methods[0]}": paired_comparison(crossed_by[m], crossed_by[methods[0]])
+        for m in methods[1:]
+    }
     return {"scenario": scenario, "trials": trials, "first_seed": seed,
-            "methods": list(methods), "per_method": per}  # fmt: skip
+            "methods": list(methods), "per_method": per, "comparisons": comparisons}  # fmt: skip
 
 
-NAMES = {"shape-shift": "(a) shape shift only", "paper": "(b) paper's fixed setting",
-         "auto": "(c) automatic planning"}  # fmt: skip
-
-
-def summary_table(summary: dict[str, Any]) -> str:
-    lines = [
-        f"Study: {summary['scenario']}, {summary['trials']} fields, seeds "
-        f"{summary['first_seed']}..{summary['first_seed'] + summary['trials'] - 1}",
-        "",
-        "| method | crossed | stuck events | recoveries | recovered → crossed "
-        "| failures by cause |",
-        "| --- | --- | --- | --- | --- | --- |",
-    ]
-    for m, r in summary["per_method"].items():
-        f = ", ".join(f"{k}: {v}" for k, v in r["failures"].items()) or "–"
-        lines.append(
-            f"| {NAMES.get(m, m)} | {r['crossed']}/{r['trials']} ({r['success_rate']:.0%}) | "
-            f"{r['stuck_events']} | {r['recoveries']} | {r['recovered_then_crossed']} | {f} |"
-        )
-    return "\n".join(lines) + "\n"
-
-
-def study_figure(path: Path, summary: dict[str, Any]) -> None:
-    from snakeshape.report.figures import plt
-
-    per = summary["per_method"]
-    methods = list(per)
-    causes = sorted({c for r in per.values() for c in r["failures"]})
-    fig, ax = plt.subplots(figsize=(7, 3.6))
-    x = np.arange(len(methods))
-    bottom = np.array([per[m]["crossed"] for m in methods], dtype=float)
-    ax.bar(x, bottom, color="tab:green", label="crossed")
-    cmap = plt.get_cmap("tab10")
-    for i, c in enumerate(causes):
-        v = np.array([per[m]["failures"].get(c, 0) for m in methods], dtype=float)
-        ax.bar(x, v, bottom=bottom, color=cmap((i + 3) % 10), label=f"failed: {c}")
-        bottom += v
-    ax.set_xticks(x, [NAMES.get(m, m) for m in methods], fontsize=8)
-    ax.set_ylabel("fields")
-    ax.set_title(f"{summary['scenario']}: {summary['trials']} seeded fields")
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+def comparable(trial: dict[str, Any]) -> dict[str, Any]:
+    """A trial's JSON without its wall-clock fields (equal across backends and workers)."""
+    return {k: v for k, v in trial.items() if k not in WALL_CLOCK_FIELDS}
