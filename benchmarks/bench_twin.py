@@ -1,10 +1,15 @@
-"""Closed-loop real-time factor of the twin against bare MuJoCo stepping of the same model.
+"""Closed-loop speed of the twin against bare MuJoCo stepping of the same motion.
 
-Baseline: ``mj_step`` with constant controls (straight, wheels at v/r_w). Closed loop:
-the same model driven by :func:`snakeshape.experiments.runner.run_scenario` (the one
-loop, controller, driver, robot interface, memory and CSV log; no video). The ratio
-loop/bare is the share of wall time left to physics (1.0: control and logging free).
-Both run interleaved, three times each, in one process; medians are printed.
+Closed loop: :func:`snakeshape.experiments.runner.run_scenario` (the one loop,
+controller, driver, robot interface, memory and CSV log; no video), timed from the
+loop's first period to its last (model building and settling excluded). Baseline:
+the same scenario's model, settled the same way, stepped by bare ``mj_step`` while
+replaying the actuator commands the closed loop sent, period by period, so both
+simulate the same motion and contacts. The ratio loop/bare is the share of wall
+time left to physics (1.0: control, sensing and logging cost nothing); the rest
+of a period is the per-period work of controller, sensors and logging.
+Both run interleaved, five times each, in one process; the best rate of each is
+printed (the least disturbed by other load on a shared machine).
 Run: ``python benchmarks/bench_twin.py``.
 """
 
@@ -12,59 +17,67 @@ from __future__ import annotations
 
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from snakeshape.experiments.runner import run_scenario
+from snakeshape.experiments.runner import make_twin, run_scenario
 from snakeshape.experiments.scenario import load_scenario
-from snakeshape.sim.twin import MujocoRobot
 
 SIM_SECONDS = 10.0
 
 
-def bare(scenario) -> float:
-    tw = MujocoRobot(scenario.robot, scenario.sim, scenario.terrain, scenario.head_position)
-    tw.data.ctrl[17:] = 0.05 / scenario.robot.wheel_radius
-    steps = int(SIM_SECONDS / tw.model.opt.timestep)
-    t0 = time.perf_counter()
-    mujoco.mj_step(tw.model, tw.data, nstep=steps)
-    return SIM_SECONDS / (time.perf_counter() - t0)
-
-
-class _LoopTimer:
-    """Wall time of the loop alone (model building and settling excluded, as in bare)."""
+class _Recorder:
+    """Observer: wall time of the loop alone and the actuator command of every period."""
 
     def start(self, robot, controller, reading):
+        self.robot = robot
+        self.ctrl: list[np.ndarray] = []
         self.t0 = time.perf_counter()
 
     def record(self, k, reading, cmd, head, driver):
-        pass
+        self.ctrl.append(self.robot.data.ctrl.copy())
 
     def close(self, error):
         self.wall = time.perf_counter() - self.t0
 
 
-def closed(scenario, out) -> float:
-    timer = _LoopTimer()
-    r = run_scenario(scenario, out, video=False, extra_observers=(timer,))
-    return r.metrics.time_s / timer.wall
+def closed(scenario, out: Path) -> tuple[float, list[np.ndarray]]:
+    rec = _Recorder()
+    r = run_scenario(scenario, out, video=False, extra_observers=(rec,))
+    return r.metrics.time_s / rec.wall, rec.ctrl
+
+
+def bare(scenario, ctrl: list[np.ndarray]) -> float:
+    tw = make_twin(scenario)
+    m, d, n = tw.model, tw.data, tw.substeps
+    t0 = time.perf_counter()
+    for c in ctrl:
+        d.ctrl[:] = c
+        mujoco.mj_step(m, d, nstep=n)
+    return len(ctrl) * scenario.period / (time.perf_counter() - t0)
+
+
+def scaled(name: str):
+    sc = load_scenario(name)
+    total = sum(p.duration for p in sc.phases)
+    return replace(sc, phases=tuple(
+        replace(p, duration=round(p.duration * SIM_SECONDS / total / sc.period) * sc.period)
+        for p in sc.phases))  # fmt: skip
 
 
 if __name__ == "__main__":
-    from dataclasses import replace
-
     for name in ("flat", "stuck-initial"):
-        sc = load_scenario(name)
-        sc = replace(sc, settle=0.0, phases=tuple(
-            replace(p, duration=p.duration * SIM_SECONDS / sum(q.duration for q in sc.phases))
-            for p in sc.phases))  # fmt: skip
-        rates = {"bare": [], "loop": []}
-        for _ in range(3):
-            rates["bare"].append(bare(sc))
-            with tempfile.TemporaryDirectory() as d:
-                rates["loop"].append(closed(sc, Path(d)))
-        b, c = np.median(rates["bare"]), np.median(rates["loop"])
+        sc = scaled(name)
+        rates: dict[str, list[float]] = {"bare": [], "loop": []}
+        for _ in range(5):
+            with tempfile.TemporaryDirectory() as tmp:
+                loop_rate, ctrl = closed(sc, Path(tmp))
+            rates["loop"].append(loop_rate)
+            rates["bare"].append(bare(sc, ctrl))
+        b, c = max(rates["bare"]), max(rates["loop"])
+        per = (1.0 / c - 1.0 / b) * sc.period * 1e6
         print(f"{name:<14s} bare MuJoCo {b:6.1f}x real time   closed loop {c:6.1f}x   "
-              f"loop/bare {c / b:5.2f}")  # fmt: skip
+              f"loop/bare {c / b:5.2f}   per-period work {per:6.0f} µs")  # fmt: skip

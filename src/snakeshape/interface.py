@@ -10,10 +10,12 @@ observers and reports use it when the robot provides it and skip it otherwise.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.robot import RobotParams
 
 
@@ -95,10 +97,13 @@ class GroundTruth(Protocol):
         ...
 
 
-def validate_command(robot: RobotParams, joint_targets: np.ndarray, wheel_speeds: np.ndarray):
-    """Refuse NaN/inf and joint targets past the limits before they reach actuators."""
-    from snakeshape.errors import SnakeshapeError
+def validate_command(
+    robot: RobotParams, joint_targets: np.ndarray, wheel_speeds: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Refuse NaN/inf and joint targets past the limits before they reach actuators.
 
+    Returns the command as float arrays; raises :class:`~snakeshape.errors.SnakeshapeError`.
+    """
     q = np.asarray(joint_targets, dtype=float)
     w = np.asarray(wheel_speeds, dtype=float)
     if q.shape != (robot.n_joints,) or w.shape != (robot.n_wheels, 2):
@@ -106,11 +111,16 @@ def validate_command(robot: RobotParams, joint_targets: np.ndarray, wheel_speeds
             f"command needs joint_targets ({robot.n_joints},) and wheel_speeds "
             f"({robot.n_wheels}, 2), got {q.shape} and {w.shape}"
         )
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
+    # one reduction each: NaN/inf makes the sum non-finite
+    if not (
+        math.isfinite(float(np.add.reduce(q))) and math.isfinite(float(np.add.reduce(w, None)))
+    ):
         raise SnakeshapeError("command contains NaN or infinity")
-    if np.any(np.abs(q) > robot.joint_limits + 1e-9):
-        j = int(np.argmax(np.abs(q) - robot.joint_limits))
+    lim = robot.joint_limits
+    excess = np.abs(q) - lim
+    if float(np.maximum.reduce(excess)) > 1e-9:
+        j = int(np.argmax(excess))
         raise SnakeshapeError(
-            f"joint {j + 1} target {q[j]:.3f} rad exceeds its limit ±{robot.joint_limits[j]:.3f}"
+            f"joint {j + 1} target {q[j]:.3f} rad exceeds its limit ±{lim[j]:.3f}"
         )
     return q, w

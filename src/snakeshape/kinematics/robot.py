@@ -14,6 +14,7 @@ straight. ``R_{k+1} = R_k Rz(ψ_k)`` (odd k) or ``R_k Ry(ψ_k)`` (even k), and
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,11 +82,12 @@ class RobotParams:
         """``2 n l`` [m], head point to tail point when straight."""
         return self.n_links * self.link_length
 
-    @property
+    @functools.cached_property
     def joint_limits(self) -> np.ndarray:
-        """Per-joint limit, head to tail (index 0 is joint 1, a yaw joint)."""
+        """Per-joint limit, head to tail (index 0 is joint 1, a yaw joint); read-only."""
         lim = np.full(self.n_joints, self.pitch_limit)
         lim[0::2] = self.yaw_limit
+        lim.setflags(write=False)
         return lim
 
     @property

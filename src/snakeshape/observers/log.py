@@ -71,6 +71,8 @@ class PeriodLog:
         self._sl_ws = slice(i["wheel_speed1l"], i["wheel_speed1l"] + 2 * n)
         self._sl_wt = slice(i["wheel_torque1l"], i["wheel_torque1l"] + 2 * n)
         self._sl_b = slice(i["belly1"], i["belly1"] + 2 * n)
+        self._sl_truth = [i[c] for c in ("com_x", "com_y", "com_z", "tail_x", "obstacle_force_N",
+                                         "roll_max_deg")]  # fmt: skip
         if max_steps < 1:
             raise SnakeshapeError(f"a run needs ≥ 1 period, got {max_steps}")
         self.max_steps = int(max_steps)
@@ -81,10 +83,14 @@ class PeriodLog:
         self._period = robot.period
         self.travel.start(reading)
 
+    def _buffer(self) -> np.ndarray:
+        """The row to fill for this period (subclasses may hand out their storage)."""
+        return self.row
+
     def record(
         self, k: int, reading: Reading, cmd: Command, head: HeadCommand, driver: Driver
     ) -> None:
-        r, i = self.row, self.index
+        r, i = self._buffer(), self.index
         v = head.v_c if cmd.mode == Mode.SHAPE_SHIFT else 0.0
         self.travel.update(reading, v * self._period)
         label = driver.label
@@ -99,8 +105,7 @@ class PeriodLog:
         r[i["kappa_y"]] = head.kappa_y
         r[i["kappa_p"]] = head.kappa_p
         hp = reading.head_position
-        if hp is not None:
-            r[i["head_x"] : i["head_x"] + 3] = hp
+        r[i["head_x"] : i["head_x"] + 3] = hp if hp is not None else math.nan
         r[i["head_qw"] : i["head_qw"] + 4] = reading.imu_quat
         r[i["head_distance_m"]] = self.travel.distance
         r[i["commanded_m"]] = self.travel.commanded
@@ -110,6 +115,8 @@ class PeriodLog:
             r[i["tail_x"]] = tr.joint_points()[-1, 0]
             r[i["obstacle_force_N"]] = tr.obstacle_force()
             r[i["roll_max_deg"]] = math.degrees(float(np.max(np.abs(tr.roll_angles()))))
+        else:
+            r[self._sl_truth] = math.nan
         r[i["belly_force_N"]] = float(np.sum(reading.belly_forces))
         info = cmd.local
         if info is not None:
@@ -143,9 +150,12 @@ class MemoryLog(PeriodLog):
         self.data = np.full((self.max_steps, len(self.columns)), math.nan)
         self.n = 0
 
+    def _buffer(self) -> np.ndarray:
+        # fill the next stored row in place; past the end, a scratch row (not kept)
+        return self.data[self.n] if self.n < self.max_steps else self.row
+
     def emit(self, k: int, row: np.ndarray) -> None:
         if self.n < self.max_steps:
-            self.data[self.n] = row
             self.n += 1
 
     def column(self, name: str) -> np.ndarray:

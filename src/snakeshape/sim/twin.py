@@ -32,7 +32,8 @@ class MujocoRobot:
         robot: structural parameters.
         sim: physical parameters.
         terrain: the world.
-        head_position, head_yaw: initial pose of the head link.
+        head_position, head_yaw, head_roll: initial pose of the head link (yaw about
+            the world's z, then roll about the link's x: π/2 on its left side, π on its back).
         initial_joint_angles: initial shape (default straight).
         period: control period [s]; physics runs ``period / sim.timestep`` substeps.
     """
@@ -46,6 +47,7 @@ class MujocoRobot:
         head_yaw: float = 0.0,
         initial_joint_angles: np.ndarray | None = None,
         period: float = 0.05,
+        head_roll: float = 0.0,
     ):
         mj = _mujoco()
         self.robot = robot
@@ -53,7 +55,7 @@ class MujocoRobot:
         self.terrain = terrain or Terrain()
         self.period = float(period)
         self.substeps = max(1, int(round(self.period / self.sim.timestep)))
-        self.xml = build_mjcf(robot, self.sim, self.terrain, head_position, head_yaw)
+        self.xml = build_mjcf(robot, self.sim, self.terrain, head_position, head_yaw, head_roll)
         self.model = mj.MjModel.from_xml_string(self.xml)
         self.data = mj.MjData(self.model)
         self._mj = mj
@@ -100,6 +102,20 @@ class MujocoRobot:
         self._is_box = np.zeros(m.ngeom, dtype=bool)
         self._is_box[list(self._box_geoms.values())] = True
         self._elliptic = m.opt.cone == mj.mjtCone.mjCONE_ELLIPTIC
+        # geom pairs robot-box in either order (a lookup instead of four masks per period)
+        pair = np.outer(self._is_box, self._is_robot)
+        self._obstacle_pair = pair | pair.T
+        # contact masks: geom → wheel (pair, side) or link index
+        self._geom_wheel = np.full((m.ngeom, 2), -1, dtype=int)
+        self._geom_link = np.full(m.ngeom, -1, dtype=int)
+        for g in self._robot_geoms:
+            nm = mj.mj_id2name(m, mj.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) or ""
+            mw = re.fullmatch(r"w(\d+)([lr])", nm)
+            ml = re.fullmatch(r"link(\d+)", nm)
+            if mw:
+                self._geom_wheel[g] = (int(mw.group(1)), "lr".index(mw.group(2)))
+            elif ml:
+                self._geom_link[g] = int(ml.group(1)) - 1
 
     # ------------------------------------------------------------ interface
     def read(self) -> Reading:
@@ -125,13 +141,15 @@ class MujocoRobot:
         self.data.ctrl[self._nj :] = w.ravel()
 
     def advance(self) -> None:
-        self._mj.mj_step(self.model, self.data, nstep=self.substeps)
-        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
-            raise SimulationError(f"simulation diverged at t = {self.data.time:.3f} s (NaN state)")
-        if np.max(np.abs(self.data.qvel)) > 1e4:
-            raise SimulationError(
-                f"simulation diverged at t = {self.data.time:.3f} s (speed > 1e4)"
-            )
+        d = self.data
+        self._mj.mj_step(self.model, d, nstep=self.substeps)
+        # one dot product each: NaN/inf anywhere makes it non-finite; a speed > 1e4 makes
+        # the sum of squares exceed 1e8 (cheaper than elementwise checks every period)
+        vv = float(np.dot(d.qvel, d.qvel))
+        if not (math.isfinite(vv) and math.isfinite(float(np.dot(d.qpos, d.qpos)))):
+            raise SimulationError(f"simulation diverged at t = {d.time:.3f} s (NaN state)")
+        if vv > 1e8 and np.max(np.abs(d.qvel)) > 1e4:
+            raise SimulationError(f"simulation diverged at t = {d.time:.3f} s (speed > 1e4)")
 
     # ---------------------------------------------- ground truth for reports
     def com(self) -> np.ndarray:
@@ -156,10 +174,10 @@ class MujocoRobot:
             if d.ncon == 0:
                 return 0.0
             c = d.contact
-            g1, g2 = c.geom1, c.geom2
-            sel = (self._is_box[g1] & self._is_robot[g2]) | (self._is_box[g2] & self._is_robot[g1])
-            sel &= c.efc_address >= 0
-            return float(np.sum(np.abs(d.efc_force[c.efc_address[sel]])))
+            g = c.geom  # (ncon, 2), one copy out of the contact structs
+            adr = c.efc_address
+            sel = self._obstacle_pair[g[:, 0], g[:, 1]] & (adr >= 0)
+            return float(np.add.reduce(np.abs(d.efc_force[adr[sel]])))
         mj = self._mj
         m, d = self.model, self.data
         f6 = np.zeros(6)
@@ -174,10 +192,36 @@ class MujocoRobot:
         return total
 
     def roll_angles(self) -> np.ndarray:
-        """Roll of each link about its own x axis [rad] (0 when upright)."""
+        """Roll of each link about its own x axis [rad], in (-π, π]: 0 upright, ±π on its back.
+
+        ``atan2(R[2, 1], R[2, 2])``: the link's y and z axes against world up (``asin``
+        of the y component alone reads 0 for a link on its back).
+        """
         R = self.data.xmat[self.link_body_ids].reshape(-1, 3, 3)
-        # roll: angle of the link's y axis out of the horizontal plane
-        return np.arcsin(np.clip(R[:, 2, 1], -1, 1))
+        return np.arctan2(R[:, 2, 1], R[:, 2, 2])
+
+    def contact_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """Which wheels and links touch the terrain now (ground truth, from MuJoCo's contacts).
+
+        Returns ``(wheel (n+1, 2), link (2n,))`` bool masks: wheel pair j (0 = the
+        head's dummy pair), left/right; link k-1 for link k (any face of its box).
+        """
+        d = self.data
+        wheel = np.zeros((self._n + 1, 2), dtype=bool)
+        link = np.zeros(2 * self._n, dtype=bool)
+        if d.ncon == 0:
+            return wheel, link
+        c = d.contact
+        g1, g2 = np.asarray(c.geom1), np.asarray(c.geom2)
+        for a, b in ((g1, g2), (g2, g1)):
+            sel = self._is_robot[a] & ~self._is_robot[b]
+            ga = a[sel]
+            wj = self._geom_wheel[ga]
+            ok = wj[:, 0] >= 0
+            wheel[wj[ok, 0], wj[ok, 1]] = True
+            lk = self._geom_link[ga]
+            link[lk[lk >= 0]] = True
+        return wheel, link
 
     @property
     def time(self) -> float:
