@@ -40,7 +40,8 @@ def _delta(x: np.ndarray, a: int, b: int) -> float:
     return float(x[b - 1] - (x[a - 1] if a > 0 else 0.0))
 
 
-def _phases(sc: Scenario, log: RunLog, spans, stuck_ratio: float) -> tuple[PhaseMetrics, ...]:
+def phase_metrics(sc: Scenario, log: RunLog, spans, stuck_ratio: float) -> tuple[PhaseMetrics, ...]:
+    """One :class:`PhaseMetrics` per span of the log."""
     t = log.column("t")
     dist = log.column("head_distance_m")
     cmd = log.column("commanded_m")
@@ -63,7 +64,8 @@ def _phases(sc: Scenario, log: RunLog, spans, stuck_ratio: float) -> tuple[Phase
     return tuple(out)
 
 
-def _local(log: RunLog, period: float) -> LocalMetrics | None:
+def local_metrics(log: RunLog, period: float) -> LocalMetrics | None:
+    """The Fig. 9 quantities over the local-control periods (None without any)."""
     idx = np.flatnonzero(log.modes == 1.0)
     if not idx.size:
         return None
@@ -78,7 +80,8 @@ def _local(log: RunLog, period: float) -> LocalMetrics | None:
     )  # fmt: skip
 
 
-def _common(sc: Scenario, log: RunLog, twin: Any) -> dict[str, Any]:
+def common_metrics(sc: Scenario, log: RunLog, twin: Any) -> dict[str, Any]:
+    """Fields every run reports (joint ratios, travel, tail, roll, weight)."""
     lim = sc.robot.joint_limits
     nj = sc.robot.n_joints
     m: dict[str, Any] = {}
@@ -109,7 +112,7 @@ def scripted_metrics(
 ) -> RunMetrics:  # fmt: skip
     """Metrics of a scripted run (phases, recovery forces, Fig. 9 quantities)."""
     s = sc.success
-    phases = _phases(sc, log, driver.spans, s.stuck_ratio)
+    phases = phase_metrics(sc, log, driver.spans, s.stuck_ratio)
     period = sc.period
     k1 = int(round(1.0 / period))
     modes = log.modes
@@ -124,7 +127,7 @@ def scripted_metrics(
         end0 = driver.spans[0].end_step if driver.spans else 1
         before = slice(max(0, min(end0, log.n) - k1), min(end0, log.n))
         after = slice(max(0, log.n - k1), log.n)
-    common = _common(sc, log, twin)
+    common = common_metrics(sc, log, twin)
     tail = common.get("tail_x_final_m")
     cleared = None if s.clear_x is None else bool(tail is not None and tail > s.clear_x)
     last = phases[-1] if phases else None
@@ -148,7 +151,7 @@ def scripted_metrics(
         scenario=sc.name, kind="scripted", outcome=outcome, success=success,
         failure_cause=cause, method=None if recovery else "no-recovery", seed=None,
         sim_seconds=float(getattr(twin, "time", log.n * period)),
-        wall_seconds=wall_seconds, phases=phases, local=_local(log, period),
+        wall_seconds=wall_seconds, phases=phases, local=local_metrics(log, period),
         belly_contact_force_before_N=_mean(belly[before]),
         belly_contact_force_after_N=_mean(belly[after]),
         obstacle_force_before_N=_mean(obstacle[before]),
@@ -182,8 +185,9 @@ def field_metrics(
         failure_cause=cause, method=driver.settings.method,
         seed=int(seed) if seed is not None else None,
         sim_seconds=float(getattr(twin, "time", log.n * sc.period)),
-        wall_seconds=wall_seconds, phases=_phases(sc, log, log.label_spans(), 0.0),
-        events=tuple(driver.events), episodes=episodes, local=_local(log, sc.period),
+        wall_seconds=wall_seconds, phases=phase_metrics(sc, log, log.label_spans(), 0.0),
+        events=tuple(driver.events), episodes=episodes, local=local_metrics(log, sc.period),
         goal_x_m=driver.goal_x, rate_limited_periods=rate_limited, error=error, video=video,
-        video_error=video_error, extra=dict(driver.extra_metrics()), **_common(sc, log, twin),
+        video_error=video_error, extra=dict(driver.extra_metrics()),
+        **common_metrics(sc, log, twin),
     )  # fmt: skip
