@@ -1,57 +1,59 @@
-"""The control loop against your own robot driver: implement RobotInterface.
+"""The control loop against your own robot: implement RobotInterface, reuse the loop.
 
 Here the "robot" is an ideal kinematic one (servos reach their targets in one
-period); a hardware driver would read its servos and sensors in ``read`` and write
-them in ``send``. The controller and loop are the same as in the twin.
+period, the head rolls at the first wheel pair's speed); a hardware robot would
+read its servos and sensors in ``read`` and write them in ``send``. The loop, the
+controller, the driver and the log are the ones ``snakeshape run`` uses in the twin.
 Run: python examples/custom_driver.py
 """
 
 import numpy as np
 
 from snakeshape import DeformingPart, LocalSettings, SnakeController, preset_robot
+from snakeshape.drivers.scripted import ScriptedDriver, ScriptedPhase
 from snakeshape.interface import Reading, RobotInterface, validate_command
+from snakeshape.loop import HeadCommand, run_loop
+from snakeshape.observers.log import MemoryLog
 
 
 class KinematicRobot:
     def __init__(self, robot, period=0.05):
         self.robot, self.period = robot, period
         self.q = np.zeros(robot.n_joints)
-        self.t = 0.0
-        self._target = self.q.copy()
+        self.head = np.array([0.0, 0.0, robot.wheel_radius])
+        self._target, self._wheels = self.q.copy(), np.zeros((robot.n_wheels, 2))
+        self.k = 0
 
     def read(self) -> Reading:
         n = self.robot.n_wheels
         return Reading(
-            self.t,
-            self.q.copy(),
-            np.zeros_like(self.q),
-            np.zeros((n, 2)),
-            np.zeros((n, 2)),
-            1.0,
-            np.zeros(2 * n),
-            np.zeros(3),
-            np.zeros(3),
-            np.array([1.0, 0, 0, 0]),
-        )
+            self.k * self.period, self.q.copy(), np.zeros_like(self.q), self._wheels.copy(),
+            np.zeros((n, 2)), 1.0, np.zeros(2 * n), np.zeros(3), np.zeros(3),
+            np.array([1.0, 0, 0, 0]), self.head.copy(),
+        )  # fmt: skip
 
     def send(self, joint_targets, wheel_speeds):
-        self._target, _ = validate_command(self.robot, joint_targets, wheel_speeds)
+        self._target, self._wheels = validate_command(self.robot, joint_targets, wheel_speeds)
 
     def advance(self):
         self.q = self._target.copy()
-        self.t += self.period
+        self.head[0] += self.period * self.robot.wheel_radius * float(np.mean(self._wheels[0]))
+        self.k += 1
 
 
 robot = preset_robot("t2-snake-3.1")
 hw = KinematicRobot(robot)
 assert isinstance(hw, RobotInterface)
-ctl = SnakeController(robot, dt=hw.period)
-for k in range(400):
-    if k == 100:
-        ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=15.0))
-    cmd = ctl.step(hw.read().joint_angles, v_c=0.05)
-    hw.send(cmd.joint_targets, cmd.wheel_speeds)
-    hw.advance()
-    if k % 50 == 0:
-        extra = f", d_c {cmd.local.d_c:.3f} m" if cmd.local is not None else ""
-        print(f"t = {hw.t:5.2f} s  mode {cmd.mode.value:<11s}{extra}")
+driver = ScriptedDriver([
+    ScriptedPhase("drive", "shape_shift", 100, HeadCommand(v_c=0.05)),
+    ScriptedPhase("lift", "local", 300, part=DeformingPart(robot, 3, 7), local=LocalSettings()),
+    ScriptedPhase("resume", "shape_shift", 100, HeadCommand(v_c=0.05)),
+])  # fmt: skip
+log = MemoryLog(robot, driver.total_steps + 1)
+run_loop(hw, SnakeController(robot, dt=hw.period), driver, [log], driver.total_steps + 1)
+for span in driver.spans:
+    rows = slice(span.start_step, span.end_step)
+    d_c = log.column("d_c_m")[rows]
+    extra = f", d_c {d_c[0]:.3f} -> {d_c[-1]:.3f} m" if span.mode == "local" else ""
+    travel = log.column("head_distance_m")[rows]
+    print(f"{span.name:<7s} {span.mode:<11s} head {travel[0]:.3f} -> {travel[-1]:.3f} m{extra}")
