@@ -17,6 +17,7 @@ provides it. Time is ``k * period`` (a step count), never a running sum.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -129,6 +130,23 @@ def run_loop(
         error = f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        for o in observers:
-            o.close(error)
+        _close_all(observers, error)
     return LoopSummary(k)
+
+
+def _close_all(observers: Sequence[Observer], error: str | None) -> None:
+    """Close every observer even if one fails; then re-raise the first failure.
+
+    During an error that is already propagating, a failure to close is only added
+    to the others' error text (the original error stays the one raised).
+    """
+    first: BaseException | None = None
+    for o in observers:
+        try:
+            o.close(error)
+        except Exception as exc:  # e.g. the disk filled while writing the log
+            if first is None:
+                first = exc
+            error = f"{error}; {type(exc).__name__}: {exc}" if error else str(exc)
+    if first is not None and sys.exc_info()[1] is None:
+        raise first

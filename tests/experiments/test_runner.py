@@ -59,3 +59,27 @@ def test_turn_progress_follows_the_driven_path():
         if ph.commanded_m > 0:
             assert ph.progress_ratio is not None and ph.progress_ratio > 0.9, ph
     assert m.success
+
+
+def test_failed_log_write_ends_with_a_clear_error_and_keeps_metrics(tmp_path, monkeypatch):
+    """A log write that fails (disk full) ends the run with the file named; metrics.json
+    records the error and the rows written before it stay in log.csv."""
+    from snakeshape.errors import SnakeshapeError
+    from snakeshape.observers.log import CsvLog
+
+    real = CsvLog.flush
+    calls = {"n": 0}
+
+    def full_disk(self):
+        calls["n"] += 1
+        if calls["n"] > 3:
+            raise SnakeshapeError(f"cannot write {self.path}: No space left on device")
+        real(self)
+
+    monkeypatch.setattr(CsvLog, "flush", full_disk)
+    with pytest.raises(SnakeshapeError, match=r"log\.csv: No space left"):
+        run_scenario(load_scenario("flat"), tmp_path, video=False)
+    rows = (tmp_path / "log.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * 20  # header + the three blocks written
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert "No space left" in m["error"] and m["outcome"] == "error"
