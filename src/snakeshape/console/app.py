@@ -1,0 +1,513 @@
+"""The console's web page (viser): scene, driving, recovery, status, one driver at a time.
+
+:class:`ConsoleApp` serves a :class:`~snakeshape.console.session.ConsoleSession`.
+Its handlers only queue commands for the loop or run the kinematic preview and
+the planner (milliseconds, off the loop's thread); a publisher thread takes the
+session's latest frame, at most 20 times a second, and updates the scene, the
+status and the live plots, so the loop never waits for a page.
+
+Several tabs may watch; one drives. The first tab to connect drives; another tab
+takes over with *Take control*; inputs from the others are refused and undone.
+When the driving tab closes, the manual head command drops to zero (the robot
+holds) and nobody drives until a tab takes control.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections import deque
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from snakeshape.console.driver import (
+    ConsoleCommand,
+    Pause,
+    Reset,
+    Resume,
+    Run,
+    SetAutonomous,
+    SetHead,
+    SetSpeed,
+    Step,
+)
+from snakeshape.console.recovery import PreviewSummary, RecoveryDesk
+from snakeshape.console.scene import TwinScene
+from snakeshape.console.session import ConsoleSession, autonomy_settings
+from snakeshape.errors import SnakeshapeError
+from snakeshape.loop import HOLD, HeadCommand
+
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+SCENE_HZ = 20.0
+PLOT_SECONDS = 30.0
+
+
+def check_host(host: str, allow_remote: bool) -> str:
+    """``host`` if it is loopback or ``allow_remote``; else SnakeshapeError."""
+    if host not in LOOPBACK and not allow_remote:
+        raise SnakeshapeError(
+            f"--host {host}: the console binds loopback ({', '.join(LOOPBACK)}) unless "
+            "--allow-remote is given (anyone who can reach the port can drive the robot)"
+        )
+    return host
+
+
+def _initial_part(session: ConsoleSession) -> tuple[int, int, Any]:
+    """The scenario's first local phase (part and settings), else wheels 3-7 (Exp. 4.1)."""
+    sc = session.scenario
+    for p in sc.phases:
+        if p.mode == "local" and p.local is not None:
+            return p.front_wheel, p.rear_wheel, p.local
+    a = autonomy_settings(sc).planner.base
+    n = sc.robot.n_wheels
+    front = min(3, max(1, n - 5))
+    return front, min(front + 4, n - 1), a
+
+
+class ConsoleApp:
+    """The page for one session.
+
+    Args:
+        session: the session (started here if not yet).
+        host, port: where to listen (port 0: any free port).
+    """
+
+    def __init__(self, session: ConsoleSession, host: str = "127.0.0.1", port: int = 8080):
+        import viser
+
+        self.session = session
+        sc = session.scenario
+        self.robot = sc.robot
+        front, rear, base = _initial_part(session)
+        self.desk = RecoveryDesk(sc.robot, base, front, rear, autonomy_settings(sc).planner)
+        self.server = viser.ViserServer(host=host, port=port, label="snakeshape console",
+                                        verbose=False)  # fmt: skip
+        self.host, self.port = host, int(self.server.get_port())
+        self.rule = autonomy_settings(sc).rule
+        self.scene = TwinScene(self.server.scene, sc.robot, sc.terrain, sc.sim,
+                               self.rule.belly_force)  # fmt: skip
+        hx, hy, _ = sc.head_position
+        cx = hx - 0.5 * sc.robot.body_length
+        self.server.initial_camera.position = (cx + 0.5, hy - 1.5, 0.75)
+        self.server.initial_camera.look_at = (cx + 0.3, hy, 0.05)
+        self.driver_id: int | None = None
+        self.tabs: dict[int, int] = {}  # client id -> tab number
+        self._lock = threading.Lock()
+        self._dragging = False
+        self._stop = threading.Event()
+        self._preview: PreviewSummary | None = None
+        self._messages: deque[str] = deque(maxlen=4)
+        n = int(PLOT_SECONDS * SCENE_HZ)
+        self._t: deque[float] = deque(maxlen=n)
+        self._belly: deque[float] = deque(maxlen=n)
+        self._dc: deque[float] = deque(maxlen=n)
+        self._frames = 0
+        self._build_gui()
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        if not session.alive and not session.done.is_set():
+            session.start()
+        # warm the preview (first call compiles kernels) off every thread that matters
+        threading.Thread(target=self._warm, daemon=True).start()
+        self._publisher = threading.Thread(target=self._publish_loop, name="console-scene",
+                                           daemon=True)  # fmt: skip
+        self._publisher.start()
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}"
+
+    # ------------------------------------------------------------------ GUI
+    def _build_gui(self) -> None:
+        import viser.uplot as up
+
+        gui: Any = self.server.gui  # handles typed loosely: viser's value setters confuse mypy
+        r = self.robot
+        gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        self.status_md = gui.add_markdown("starting…")
+        self.owner_md = gui.add_markdown("nobody drives")
+        self.take = gui.add_button("Take control", color="teal")
+        self.take.on_click(self._on_take)
+        with gui.add_folder("Drive"):
+            self.operator = gui.add_dropdown("Operator", ("manual", "autonomous"),
+                                             initial_value="manual")  # fmt: skip
+            self.v_c = gui.add_slider("Head speed v_c [m/s]", -0.1, 0.1, 0.005, 0.0)
+            ky = math.floor(r.max_yaw_curvature * 20) / 20
+            kp = math.floor(r.max_pitch_curvature * 20) / 20
+            self.kappa_y = gui.add_slider("Yaw curvature κ_y [1/m]", -ky, ky, 0.05, 0.0)
+            self.kappa_p = gui.add_slider("Pitch curvature κ_p [1/m]", -kp, kp, 0.05, 0.0)
+            self.roll = gui.add_slider("Roll θ (Eq. 2) [rad]", -1.5, 1.5, 0.05, 0.0)
+            self.stop_head = gui.add_button("Stop head", color="gray")
+            self.run_btn = gui.add_button_group("Run", ("Pause", "Run", "Step", "Reset"))
+            self.speed = gui.add_slider("Speed × real time", 0.25, 20.0, 0.25, self.session.speed)
+        with gui.add_folder("Recovery"):
+            self.front = gui.add_number("Front-end wheel", self.desk.part.front_wheel, min=1,
+                                        max=r.n_wheels - 1, step=1)  # fmt: skip
+            self.rear = gui.add_number("Rear-end wheel", self.desk.part.rear_wheel, min=2,
+                                       max=r.n_wheels - 1, step=1)  # fmt: skip
+            self.target = gui.add_vector3("Target p_st (Σ_base) [m]", self.desk.target_point,
+                                          step=0.005)  # fmt: skip
+            self.suggest_btn = gui.add_button("Suggest", color="violet")
+            self.preview_btn = gui.add_button("Preview", color="blue")
+            self.confirm = gui.add_checkbox("Confirm flagged plan", False)
+            self.execute_btn = gui.add_button("Execute", color="orange")
+            self.resume_btn = gui.add_button("Resume", color="green")
+            self.preview_md = gui.add_markdown("no preview yet")
+            t0 = np.zeros(2)
+            self.preview_plot = gui.add_uplot(
+                (t0, t0, t0),
+                (up.Series(label="t [s]"), up.Series(label="d_c [m]", stroke="orange", scale="m"),
+                 up.Series(label="V2", stroke="steelblue", scale="v2")),
+                title="preview: d_c and V2", height=150, scales={"v2": up.Scale(distr=3)},
+            )  # fmt: skip
+        with gui.add_folder("Status"):
+            self.belly_plot = gui.add_uplot(
+                (t0, t0), (up.Series(label="t [s]"), up.Series(label="belly force [N]",
+                                                               stroke="red")),
+                title="belly contact force", height=130,
+            )  # fmt: skip
+            self.dc_plot = gui.add_uplot(
+                (t0, t0), (up.Series(label="t [s]"), up.Series(label="d_c [m]", stroke="orange")),
+                title="d_c (local control)", height=130,
+            )  # fmt: skip
+            self.errors_md = gui.add_markdown("")
+        for h in (self.v_c, self.kappa_y, self.kappa_p, self.roll):
+            h.on_update(self._on_head)
+        self.stop_head.on_click(self._on_stop_head)
+        self.run_btn.on_click(self._on_run)
+        self.speed.on_update(self._on_speed)
+        self.operator.on_update(self._on_operator)
+        self.front.on_update(self._on_part)
+        self.rear.on_update(self._on_part)
+        self.target.on_update(self._on_target)
+        self.suggest_btn.on_click(self._on_suggest)
+        self.preview_btn.on_click(self._on_preview)
+        self.execute_btn.on_click(self._on_execute)
+        self.resume_btn.on_click(self._on_resume)
+        if self.scene.target is not None:
+            self.scene.target.on_update(self._on_drag)
+        # the keyboard: arrows steer and set the speed, space stops the head
+        for key, label, fn in (
+            ("arrowup", "Faster", lambda: self._nudge(self.v_c, +1)),
+            ("arrowdown", "Slower", lambda: self._nudge(self.v_c, -1)),
+            ("arrowleft", "Turn left", lambda: self._nudge(self.kappa_y, +1)),
+            ("arrowright", "Turn right", lambda: self._nudge(self.kappa_y, -1)),
+            ("s", "Stop head", self._stop_all),
+        ):
+            hot = gui.add_command(label, hotkey=key)
+            hot.on_trigger(partial(self._guarded, fn=fn))
+
+    # ------------------------------------------------------------ clients
+    def _on_connect(self, client: Any) -> None:
+        with self._lock:
+            self.tabs[client.client_id] = len(self.tabs) + 1 if not self.tabs else max(
+                self.tabs.values()) + 1  # fmt: skip
+            if self.driver_id is None:
+                self.driver_id = client.client_id
+        self._refresh_owner()
+
+    def _on_disconnect(self, client: Any) -> None:
+        with self._lock:
+            self.tabs.pop(client.client_id, None)
+            was_driver = self.driver_id == client.client_id
+            if was_driver:
+                self.driver_id = None
+        if was_driver:  # deadman: the driving tab is gone, hold the robot
+            self.session.send(SetHead(HOLD))
+            self._set_head_widgets(HOLD)
+            self._say("the driving tab closed: head stopped; press Take control to drive")
+        self._refresh_owner()
+
+    def _on_take(self, event: Any) -> None:
+        if event.client_id is None:
+            return
+        with self._lock:
+            self.driver_id = event.client_id
+        self._refresh_owner()
+
+    def _refresh_owner(self) -> None:
+        with self._lock:
+            d = self.driver_id
+            tabs = dict(self.tabs)
+        who = f"tab {tabs[d]}" if d in tabs else "nobody"
+        watching = ", ".join(str(v) for k, v in sorted(tabs.items()) if k != d) or "none"
+        self.owner_md.content = f"**Driving:** {who} · watching: tabs {watching}"
+        for cid, client in self.server.get_clients().items():
+            if cid in tabs:
+                you = "you drive" if cid == d else f"you watch (tab {tabs[cid]})"
+                self._client_note(client, you)
+
+    def _client_note(self, client: Any, text: str) -> None:
+        with contextlib.suppress(Exception):  # a closing tab
+            client.add_notification("snakeshape console", text, auto_close_seconds=3.0)
+
+    def _allowed(self, event: Any) -> bool:
+        """True for the driving tab; programmatic updates (client None) are ignored."""
+        if event.client_id is None:
+            return False
+        with self._lock:
+            ok = event.client_id == self.driver_id
+            d = self.tabs.get(self.driver_id) if self.driver_id is not None else None
+        if not ok and event.client is not None:
+            who = f"tab {d}" if d is not None else "nobody"
+            self._client_note(event.client, f"{who} drives: press Take control first")
+        return ok
+
+    def _guarded(self, event: Any, fn: Any = None) -> None:
+        if self._allowed(event):
+            fn()
+
+    # ------------------------------------------------------------ driving
+    def _head_from_widgets(self) -> HeadCommand:
+        return HeadCommand(float(self.v_c.value), float(self.kappa_y.value),
+                           float(self.kappa_p.value), float(self.roll.value))  # fmt: skip
+
+    def _set_head_widgets(self, head: HeadCommand) -> None:
+        self.v_c.value, self.kappa_y.value = head.v_c, head.kappa_y
+        self.kappa_p.value, self.roll.value = head.kappa_p, head.roll
+
+    def _on_head(self, event: Any) -> None:
+        if not self._allowed(event):
+            st = self.session.status
+            if event.client_id is not None and st is not None:
+                self._set_head_widgets(st.head)  # undo the watcher's change
+            return
+        self.session.send(SetHead(self._head_from_widgets()))
+
+    def _nudge(self, slider: Any, sign: int) -> None:
+        slider.value = float(np.clip(slider.value + sign * 2 * slider.step, slider.min,
+                                     slider.max))  # fmt: skip
+        self.session.send(SetHead(self._head_from_widgets()))
+
+    def _stop_all(self) -> None:
+        self._set_head_widgets(HOLD)
+        self.session.send(SetHead(HOLD))
+
+    def _on_stop_head(self, event: Any) -> None:
+        if self._allowed(event):
+            self._stop_all()
+
+    def _on_run(self, event: Any) -> None:
+        if not self._allowed(event):
+            return
+        v = event.target.value
+        cmds: dict[str, ConsoleCommand] = {"Pause": Pause(), "Run": Run(), "Step": Step(1),
+                                           "Reset": Reset()}  # fmt: skip
+        cmd = cmds[v]
+        if v == "Reset":
+            self._set_head_widgets(HOLD)
+            self.operator.value = "manual"
+            self._preview = None
+            self.scene.show_preview(None)
+        self.session.send(cmd)
+
+    def _on_speed(self, event: Any) -> None:
+        if self._allowed(event):
+            self.session.send(SetSpeed(float(self.speed.value)))
+        elif event.client_id is not None and self.session.status is not None:
+            self.speed.value = self.session.status.speed
+
+    def _on_operator(self, event: Any) -> None:
+        st = self.session.status
+        if not self._allowed(event):
+            if event.client_id is not None and st is not None:
+                self.operator.value = "autonomous" if st.autonomous else "manual"
+            return
+        on = self.operator.value == "autonomous"
+        if not on:
+            self._set_head_widgets(HOLD)
+        self.session.send(SetAutonomous(on))
+
+    # ----------------------------------------------------------- recovery
+    def _reading(self) -> Any:
+        f = self.session.feed.frame
+        if f is None:
+            raise SnakeshapeError("no reading yet: the twin is starting")
+        return f.reading
+
+    def _on_part(self, event: Any) -> None:
+        if not self._allowed(event):
+            if event.client_id is not None:
+                self.front.value = self.desk.part.front_wheel
+                self.rear.value = self.desk.part.rear_wheel
+            return
+        try:
+            self.desk.set_part(int(self.front.value), int(self.rear.value))
+        except SnakeshapeError as exc:
+            self._say(str(exc))
+
+    def _on_target(self, event: Any) -> None:
+        if not self._allowed(event):
+            if event.client_id is not None:
+                self.target.value = self.desk.target_point
+            return
+        try:
+            self.desk.set_target(np.asarray(self.target.value, dtype=float))
+        except SnakeshapeError as exc:
+            self._say(str(exc))
+            self.target.value = self.desk.target_point
+
+    def _on_drag(self, event: Any) -> None:
+        phase = getattr(event, "phase", "update")
+        self._dragging = phase != "end"
+        if event.client_id is None:
+            return
+        with self._lock:
+            ok = event.client_id == self.driver_id
+        if not ok:
+            return
+        try:
+            p = self.desk.set_target_world(np.asarray(event.target.position), self._reading())
+        except SnakeshapeError as exc:
+            self._say(str(exc))
+            return
+        self.target.value = p
+        if phase == "end":
+            self._dragging = False
+
+    def _on_suggest(self, event: Any) -> None:
+        if not self._allowed(event):
+            return
+        try:
+            st = self.session.status
+            reading = self._reading()
+            pts = st.report.points if st is not None and st.report is not None else ()
+            plan = self.desk.suggest(self.desk.stuck_points(pts, reading, self.rule.belly_force),
+                                     reading)  # fmt: skip
+        except SnakeshapeError as exc:
+            self._say(str(exc))
+            return
+        self.front.value, self.rear.value = plan.part.front_wheel, plan.part.rear_wheel
+        self.target.value = plan.settings.target_point
+        self._say(f"suggested: {plan.describe()} ({plan.reason})")
+        self._do_preview()
+
+    def _on_preview(self, event: Any) -> None:
+        if self._allowed(event):
+            self._do_preview()
+
+    def _do_preview(self) -> PreviewSummary | None:
+        try:
+            summary = self.desk.preview(self._reading())
+        except SnakeshapeError as exc:
+            self._say(str(exc))
+            return None
+        self._show_preview(summary)
+        return summary
+
+    def _show_preview(self, summary: PreviewSummary) -> None:
+        self._preview = summary
+        self.preview_md.content = ("**Preview:** " if summary.ok else "**Preview ⚠ flagged:** ") + (
+            summary.describe())  # fmt: skip
+        res = summary.result
+        v2 = np.where(np.isfinite(res.V2), np.maximum(res.V2, 1e-9), np.nan)
+        self.preview_plot.data = (res.t, res.d_c, v2)
+        self.scene.show_preview(summary)
+
+    def _on_execute(self, event: Any) -> None:
+        if not self._allowed(event):
+            return
+        try:
+            cmd, summary = self.desk.execute(self._reading(), bool(self.confirm.value))
+        except SnakeshapeError as exc:
+            self._say(str(exc))
+            if self.desk.last is not None:
+                self._show_preview(self.desk.last)
+            return
+        self._show_preview(summary)
+        self.confirm.value = False
+        self.session.send(cmd)
+        p = cmd.part
+        self._say(f"executing local control of wheels {p.front_wheel}-{p.rear_wheel}")
+
+    def _on_resume(self, event: Any) -> None:
+        if self._allowed(event):
+            self.session.send(Resume())
+            self._preview = None
+            self.scene.show_preview(None)
+
+    def _say(self, text: str) -> None:
+        self._messages.append(text)
+
+    def _warm(self) -> None:
+        try:
+            self.session.feed.ready.wait(30.0)
+            f = self.session.feed.frame
+            if f is not None:
+                RecoveryDesk(self.robot, self.desk.settings, self.desk.part.front_wheel,
+                             self.desk.part.rear_wheel).preview(f.reading)  # fmt: skip
+        except Exception:  # warming is best effort
+            pass
+
+    # ---------------------------------------------------------- publishing
+    def _publish_loop(self) -> None:
+        last_k = -1
+        period = 1.0 / SCENE_HZ
+        n = 0
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            try:
+                f = self.session.feed.frame
+                if f is not None and f.k != last_k:
+                    last_k = f.k
+                    self._publish_frame(f)
+                if n % 4 == 0:
+                    self._publish_status()
+                n += 1
+            except Exception as exc:  # the page must never stop the twin
+                self._say(f"page update failed: {type(exc).__name__}: {exc}")
+            self._stop.wait(max(0.0, period - (time.monotonic() - t0)))
+
+    def _publish_frame(self, f: Any) -> None:
+        st = self.session.status
+        part = f.part if f.part is not None else self.desk.part
+        report = st.report if st is not None and st.detector.startswith("stuck") else None
+        target = None if self._dragging else self.desk.target_world(f.reading)
+        with self.server.atomic():
+            self.scene.update(f.reading, part, report, target)
+        self._frames += 1
+        self._t.append(f.t)
+        self._belly.append(float(np.sum(f.reading.belly_forces)))
+        self._dc.append(f.d_c)
+
+    def _publish_status(self) -> None:
+        st = self.session.status
+        if st is not None:
+            mode = "local body shape control" if st.mode == "local" else "shape shift"
+            op = "autonomous" if st.autonomous else "manual"
+            state = "paused" if st.paused else "running"
+            if st.ended:
+                state = f"ended ({st.ended})" + ("; Reset starts a new run" if st.ended not in (
+                    "reset", "quit") else "")  # fmt: skip
+            belly = float(np.sum(st.reading.belly_forces)) if st.reading is not None else math.nan
+            self.status_md.content = (
+                f"**t = {st.t:.2f} s** · real-time factor {st.real_time_factor:.2f} "
+                f"(speed {st.speed:g}×) · {state}\n\n"
+                f"mode: **{mode}** · operator: **{op}** · phase: {st.label}\n\n"
+                f"stuck detector: **{st.detector}** · belly force {belly:.1f} N\n\n"
+                f"log: `{self.session.out}/log.csv`"
+            )
+            errs = list(st.errors) + list(self._messages)
+        else:
+            errs = list(self._messages)
+        if self.session.failure:
+            errs.append(f"loop stopped: {self.session.failure}")
+        self.errors_md.content = ("**Last messages**\n\n" + "\n\n".join(f"- {e}" for e in errs[-6:])
+                                  if errs else "")  # fmt: skip
+        if len(self._t) > 1:
+            t = np.array(self._t)
+            self.belly_plot.data = (t, np.array(self._belly))
+            dc = np.array(self._dc)
+            self.dc_plot.data = (t, np.where(np.isfinite(dc), dc, np.nan))
+
+    # -------------------------------------------------------------- serving
+    def close(self) -> None:
+        """Stop publishing and the server (the session is stopped by its owner)."""
+        self._stop.set()
+        self._publisher.join(2.0)
+        self.server.stop()

@@ -1,0 +1,94 @@
+"""``snakeshape console``: the operator console in the browser (and ``--replay DIR``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from snakeshape.errors import SnakeshapeError
+
+
+def _viser() -> None:
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        msg = "the console needs viser: pip install 'snakeshape[console]'"
+        raise SnakeshapeError(msg) from None
+
+
+def _serve(app: object, what: str) -> int:
+    print(f"snakeshape console: {what} at {app.url}  (Ctrl-C to stop)", flush=True)  # type: ignore[attr-defined]
+    try:
+        while True:
+            time.sleep(0.5)
+            session = getattr(app, "session", None)
+            if session is not None and session.done.is_set():
+                break
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def _cmd_console(args: argparse.Namespace) -> int:
+    from snakeshape.console.app import check_host
+    from snakeshape.console.driver import check_speed
+
+    host = check_host(args.host, args.allow_remote)
+    if not 0 <= args.port <= 65535:
+        raise SnakeshapeError(f"--port must be in [0, 65535], got {args.port}")
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"snakeshape console: WARNING: listening on {host}: anyone who can reach port "
+              f"{args.port} can drive the robot", file=sys.stderr)  # fmt: skip
+    _viser()
+    if args.replay is not None:
+        from snakeshape.console.replay import ReplayApp
+
+        rapp = ReplayApp(Path(args.replay), host, args.port, args.scenario)
+        try:
+            return _serve(rapp, f"replay of {args.replay}")
+        finally:
+            rapp.close()
+    from snakeshape.console.app import ConsoleApp
+    from snakeshape.console.session import ConsoleSession
+    from snakeshape.experiments.scenario import load_scenario
+    from snakeshape.io import prepare_out
+
+    speed = check_speed(args.speed)
+    scenario = load_scenario(args.scenario or "stuck-initial")
+    out_arg = args.out or Path("console-runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = prepare_out(out_arg)
+    session = ConsoleSession(scenario, out, speed, args.time_limit, report=not args.no_report)
+    app = ConsoleApp(session, host, args.port)
+    try:
+        _serve(app, f"{scenario.name} (log in {out})")
+    finally:
+        app.close()
+        m = session.stop()
+        if m is not None:
+            print(f"snakeshape console: {m.outcome.value}, t = {m.time_s:.1f} s -> "
+                  f"{out}/metrics.json, log.csv", flush=True)  # fmt: skip
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``console`` subcommand."""
+    c = sub.add_parser(
+        "console",
+        help="operator console in the browser: drive the twin, preview and execute recoveries",
+        description="Serve the operator console for SCENARIO (default stuck-initial) on "
+        "http://HOST:PORT, or replay a finished run's log.csv with --replay DIR.",
+    )
+    c.add_argument("scenario", nargs="?", help="built-in scenario or .toml (default stuck-initial)")
+    c.add_argument("--port", type=int, default=8080, help="port (0: any free port; default 8080)")
+    c.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    c.add_argument("--allow-remote", action="store_true",
+                   help="allow a non-loopback --host (anyone reaching it can drive)")  # fmt: skip
+    c.add_argument("--speed", type=float, default=1.0, help="pace: × real time (default 1)")
+    c.add_argument("--out", help="output folder (default console-runs/SCENARIO-TIME)")
+    c.add_argument("--time-limit", type=float, default=1800.0,
+                   help="longest run in robot seconds (default 1800)")  # fmt: skip
+    c.add_argument("--no-report", action="store_true", help="no figures when a run ends")
+    c.add_argument("--replay", metavar="DIR", help="replay DIR/log.csv with a time slider")
+    c.set_defaults(func=_cmd_console)

@@ -1,0 +1,207 @@
+"""The recovery desk: deforming part and shape target point, preview, suggest, execute.
+
+What the paper's operator did by trial and error (Sect. 4.2), with help: the
+operator picks the deforming part (front-end and rear-end wheel) and the shape
+target point p_st in Σ_base (typed, or dragged in the scene: :func:`base_frame`
+maps between Σ_base and the world); :meth:`RecoveryDesk.preview` runs the
+kinematic preview (:func:`~snakeshape.autonomy.preview.preview`) from the current
+measured shape; :meth:`RecoveryDesk.suggest` fills in the best plan of
+:func:`~snakeshape.autonomy.planner.plan_recovery` for the stuck points;
+:meth:`RecoveryDesk.execute` previews once more from the shape of that moment and
+refuses a plan whose preview raised a flag unless the operator confirms.
+No browser here: the page calls these methods from its handlers.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from snakeshape.autonomy.planner import PlannerSettings, RecoveryPlan, plan_recovery
+from snakeshape.autonomy.preview import PreviewResult, preview
+from snakeshape.autonomy.stuck import StuckPoint, locate_stuck_points
+from snakeshape.console.driver import Execute
+from snakeshape.control.local_control import LocalSettings
+from snakeshape.errors import SnakeshapeError
+from snakeshape.interface import Reading
+from snakeshape.kinematics.deforming import F_BASE, DeformingPart
+from snakeshape.kinematics.robot import RobotParams, forward_kinematics
+from snakeshape.kinematics.so3 import matrix_from_quat
+
+GHOSTS = 4  # preview poses shown (at T/4, T/2, 3T/4, T)
+
+
+def measured_shape(robot: RobotParams, reading: Reading) -> np.ndarray:
+    """The measured joint angles, clipped to the limits (a sensor may read past them)."""
+    return np.clip(np.asarray(reading.joint_angles, dtype=float), -robot.joint_limits,
+                   robot.joint_limits)  # fmt: skip
+
+
+def head_pose(reading: Reading) -> tuple[np.ndarray, np.ndarray]:
+    """World position (the estimate; origin if none) and rotation of the head link."""
+    hp = reading.head_position
+    pos = np.zeros(3) if hp is None else np.asarray(hp, dtype=float)
+    return pos, matrix_from_quat(reading.imu_quat)
+
+
+def base_frame(
+    robot: RobotParams, part: DeformingPart, reading: Reading
+) -> tuple[np.ndarray, np.ndarray]:
+    """Σ_base of ``part`` in the world: origin (joint 2a) and rotation R_{2a} F_BASE."""
+    pos, R = head_pose(reading)
+    pose = forward_kinematics(robot, measured_shape(robot, reading), pos, R)
+    return pose.points[part.first_joint], pose.link_rotations[part.first_joint - 1] @ F_BASE
+
+
+@dataclass(frozen=True)
+class PreviewSummary:
+    """A preview as the page shows it: flags, d_c, V2, ghost poses (world points)."""
+
+    part: DeformingPart
+    settings: LocalSettings
+    result: PreviewResult
+    flags: tuple[str, ...]
+    ghosts: tuple[np.ndarray, ...]  # (2n+1, 3) body points at GHOSTS instants
+    seconds: float  # wall time the preview took
+
+    @property
+    def ok(self) -> bool:
+        return not self.flags
+
+    def describe(self) -> str:
+        m = self.result.metrics()
+        p, tp = self.part, self.settings.target_point
+        flags = ", ".join(self.flags) if self.flags else "none"
+        return (
+            f"wheels {p.front_wheel}-{p.rear_wheel}, p_st = ({tp[0]:.3f}, {tp[1]:.3f}, "
+            f"{tp[2]:.3f}) m\n\nflags: **{flags}**\n\n"
+            f"d_c {m['d_c_initial_m']:.3f} → {m['d_c_at_T_m']:.3f} m at T; "
+            f"V2 max {m['v2_max']:.3g}; joint ratio {m['max_joint_ratio']:.2f}; "
+            f"middle joint rises {m['middle_height_final_m'] - m['middle_height_initial_m']:.3f} m"
+            f" ({self.seconds * 1e3:.0f} ms)"
+        )
+
+
+class RecoveryDesk:
+    """The operator's recovery plan and its checks (thread-safe).
+
+    Args:
+        robot: robot parameters.
+        base: local control settings the plan starts from (gains, T, weights).
+        front_wheel, rear_wheel: the initial deforming part.
+        planner: settings of :func:`~snakeshape.autonomy.planner.plan_recovery`.
+    """
+
+    def __init__(
+        self,
+        robot: RobotParams,
+        base: LocalSettings | None = None,
+        front_wheel: int = 3,
+        rear_wheel: int = 7,
+        planner: PlannerSettings | None = None,
+    ):
+        self.robot = robot
+        self.settings = replace(base or LocalSettings(), switch_back_after=None)
+        self.part = DeformingPart(robot, front_wheel, rear_wheel)
+        self.planner = planner or PlannerSettings(base=self.settings)
+        self.last: PreviewSummary | None = None
+        self.suggested: RecoveryPlan | None = None
+        self._lock = threading.Lock()
+
+    # ---------------------------------------------------------------- edits
+    @property
+    def target_point(self) -> tuple[float, float, float]:
+        return self.settings.target_point
+
+    def set_part(self, front_wheel: int, rear_wheel: int) -> None:
+        """New deforming part (SnakeshapeError naming the allowed wheels if invalid)."""
+        part = DeformingPart(self.robot, int(front_wheel), int(rear_wheel))
+        with self._lock:
+            if part != self.part:
+                self.part = part
+                self.settings = replace(self.settings, extra_targets=())  # they were per part
+
+    def set_target(self, point: tuple[float, float, float] | np.ndarray) -> None:
+        """New shape target point p_st in Σ_base [m] (finite; |p| ≤ 2 m)."""
+        p = np.asarray(point, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)) or np.max(np.abs(p)) > 2.0:
+            raise SnakeshapeError(f"target point must be 3 finite numbers within ±2 m, got {point}")
+        with self._lock:
+            tp = (float(p[0]), float(p[1]), float(p[2]))
+            self.settings = replace(self.settings, target_point=tp)
+
+    def set_target_world(self, world: np.ndarray, reading: Reading) -> tuple[float, float, float]:
+        """Set p_st from a world point (the dragged handle); returns p_st in Σ_base."""
+        o, Rb = base_frame(self.robot, self.part, reading)
+        p = Rb.T @ (np.asarray(world, dtype=float) - o)
+        p = np.round(p, 3)
+        self.set_target(p)
+        return self.target_point
+
+    def target_world(self, reading: Reading) -> np.ndarray:
+        """The shape target point in the world, for the handle."""
+        o, Rb = base_frame(self.robot, self.part, reading)
+        return o + Rb @ np.asarray(self.target_point)
+
+    # -------------------------------------------------------------- checks
+    def preview(self, reading: Reading) -> PreviewSummary:
+        """Kinematic preview of the current plan from the measured shape (ghost poses in
+        the world from the head's pose: the leading part is held in local control)."""
+        with self._lock:
+            part, settings = self.part, self.settings
+        t0 = time.perf_counter()
+        psi = measured_shape(self.robot, reading)
+        res = preview(self.robot, psi, part, settings, settings.T, 0.05)
+        pos, R = head_pose(reading)
+        n = len(res.psi) - 1
+        idx = [int(round(n * (i + 1) / GHOSTS)) for i in range(GHOSTS)]
+        ghosts = tuple(forward_kinematics(self.robot, res.psi[i], pos, R).points for i in idx)
+        flags = tuple(k for k, v in res.flags.items() if v)
+        summary = PreviewSummary(part, settings, res, flags, ghosts, time.perf_counter() - t0)
+        with self._lock:
+            self.last = summary
+        return summary
+
+    def stuck_points(self, report_points: tuple[StuckPoint, ...], reading: Reading,
+                     belly_force: float) -> tuple[StuckPoint, ...]:  # fmt: skip
+        """The detector's stuck points, or the loaded links of this reading."""
+        if report_points:
+            return report_points
+        return locate_stuck_points(reading.belly_forces, belly_force)
+
+    def suggest(self, points: tuple[StuckPoint, ...], reading: Reading) -> RecoveryPlan:
+        """The planner's best plan for ``points``; it becomes the current plan."""
+        if not points:
+            raise SnakeshapeError("suggest: no stuck point detected (no link carries load)")
+        psi = measured_shape(self.robot, reading)
+        up = matrix_from_quat(reading.imu_quat)[2]  # world up in the head frame
+        plans = plan_recovery(self.robot, psi, points, self.planner, up=up)
+        if not plans and len(points) > 1:
+            plans = plan_recovery(self.robot, psi, points[:1], self.planner, up=up)
+        if not plans:
+            raise SnakeshapeError("suggest: no deforming part covers the stuck points")
+        best = plans[0]
+        with self._lock:
+            self.part = best.part
+            self.settings = replace(best.settings, switch_back_after=None)
+            self.suggested = best
+        return best
+
+    def execute(self, reading: Reading, confirmed: bool = False) -> tuple[Execute, PreviewSummary]:
+        """Preview the plan from this reading; the command to execute it, or refuse.
+
+        Raises:
+            SnakeshapeError: the preview raised a flag and ``confirmed`` is False.
+        """
+        summary = self.preview(reading)
+        if summary.flags and not confirmed:
+            raise SnakeshapeError(
+                "execute refused: the preview raised "
+                + ", ".join(summary.flags)
+                + "; tick 'confirm flagged plan' to execute anyway"
+            )
+        note = "(confirmed despite " + ", ".join(summary.flags) + ")" if summary.flags else ""
+        return Execute(summary.part, summary.settings, note), summary
