@@ -13,9 +13,9 @@ CHILD = textwrap.dedent(
     """
     import os, signal, sys, time
     from snakeshape.signals import terminate_as_interrupt, exit_code
-    print("ready", flush=True)
     try:
         with terminate_as_interrupt():
+            print("ready", flush=True)  # only once the handler is in place
             try:
                 time.sleep(30)
             finally:
