@@ -180,3 +180,33 @@ def test_preview_matches_independent_euler(T):
     np.testing.assert_allclose(res.error, errs, atol=1e-9)
     ref = np.max(np.linalg.norm(errs[:, :3], axis=1))
     assert res.metrics()["max_position_error_m"] == pytest.approx(ref, rel=1e-6)
+
+
+def test_support_flag_on_a_plan_that_tips(robot):
+    """A straight body balanced on wheel pairs 4-6 only (front and rear in the air): the
+    arch of wheels 3-7 lifts exactly those wheels, nothing holds the centre of mass any
+    more: ``com_outside_support``. On all its wheels the same arch is stable."""
+    from snakeshape.autonomy.preview import SupportCheck, support_margins
+
+    n = robot.n_wheels
+    part = DeformingPart(robot, 3, 7)
+    ls = LocalSettings(target_point=(0.25, 0.0, 0.25))
+    balanced = np.zeros((n + 1, 2), bool)
+    balanced[4:7] = True
+    links = np.zeros(2 * n, bool)
+    chk = SupportCheck(balanced, links)
+    tips = preview(robot, np.zeros(17), part, ls, support=chk)
+    assert tips.flags["com_outside_support"]
+    assert not tips.metrics()["ok"]
+    m = support_margins(robot, part, tips.psi, chk, 0.05)
+    assert np.all(m == -np.inf)  # no contact left under the arch
+    on_all = SupportCheck(np.ones((n + 1, 2), bool), links)
+    ok = preview(robot, np.zeros(17), part, ls, support=on_all)
+    assert not ok.flags["com_outside_support"]
+    assert np.min(support_margins(robot, part, ok.psi, on_all, 0.05)) > 0.03
+    # front half only: after the arch the rear half (wheels 7-9 not touching) overhangs
+    front = np.zeros((n + 1, 2), bool)
+    front[:5] = True
+    m = support_margins(robot, part, ok.psi, SupportCheck(front, links), 0.05)
+    assert np.max(m) < 0.0  # the centre of mass (mid-body) is behind wheel pair 3
+    assert "com_outside_support" not in preview(robot, np.zeros(17), part, ls).flags

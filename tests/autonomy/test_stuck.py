@@ -58,6 +58,9 @@ def test_detector_needs_no_progress_and_a_cause():
 def test_tipped_over():
     q = (math.cos(0.6), math.sin(0.6), 0, 0)  # rolled by 1.2 rad
     assert head_roll(np.array(q)) == pytest.approx(1.2)
+    back = (math.cos(1.5), math.sin(1.5), 0, 0)  # rolled by 3.0 rad: on its back
+    assert head_roll(np.array(back)) == pytest.approx(3.0)  # asin would read 0.14
+    assert head_roll(np.array((math.cos(-1.5), math.sin(-1.5), 0, 0))) == pytest.approx(-3.0)
     out = StuckDetector().update(0.0, 0.0, _reading(quat=q))
     assert out is not None and out.tipped_over
 

@@ -19,6 +19,7 @@ ROBOT = preset_robot("t2-snake-3.1")
 N = ROBOT.n_wheels
 DT = 0.05
 ALL = tuple(f"w{j}{s}" for j in range(N + 1) for s in "lr")
+RULE = TipoverRule(onset_roll=math.radians(10.0), history=2.0)  # the synthetic runs' rule
 
 
 def _run(before: dict, k_fall: int = 10, roll_end: float = 1.2, n: int = 40):
@@ -51,7 +52,7 @@ CASES = [
 @pytest.mark.parametrize("before, mech", CASES, ids=[c[1].name for c in CASES])
 def test_synthetic_runs_are_named(before, mech):
     recs = _run(before)
-    c = classify_tipover(recs)
+    c = classify_tipover(recs, RULE)
     assert c.mechanism is mech
     assert c.t_onset == pytest.approx(31 * DT)  # last upright record: roll 0.12 rad
     assert c.t_detect == pytest.approx(39 * DT)
@@ -62,7 +63,7 @@ def test_synthetic_runs_are_named(before, mech):
 
 def test_onset_is_the_last_upright_record_and_numbers_come_from_it():
     recs = _run({"wheels": ("w2r", "w3r"), "margin": 0.01, "v_c": 0.04, "kappa_p": -2.0})
-    c = classify_tipover(recs)
+    c = classify_tipover(recs, RULE)
     assert (c.left_wheels, c.right_wheels) == (0, 2)
     assert c.margin_onset_m == pytest.approx(0.01) and c.margin_min_m == pytest.approx(0.01)
     assert c.kappa_p == -2.0 and c.v_c == 0.04
@@ -73,10 +74,34 @@ def test_no_upright_record_uses_the_first():
     recs = [PeriodRecord(k * DT, (), (), -0.1, "none", 0.0, math.nan, 1.5, 0.0) for k in range(3)]
     c = classify_tipover(recs)
     assert c.t_onset == 0.0 and c.to_dict()["com_height_m"] is None
+    assert c.mechanism is Mechanism.NOT_UPRIGHT_IN_HISTORY
+
+
+def test_default_rule_sees_a_slow_lean_as_its_onset():
+    """A body leaning 15° for seconds on uneven ground is still upright by the default
+    rule (20°, 10 s of history): the onset is found, not the first record."""
+    lean, one_sided = math.radians(15.0), ("w3r", "w4r", "w5r")
+    recs = [
+        PeriodRecord(
+            k * DT,
+            one_sided if k < 80 else (),
+            (),
+            0.02,
+            "polygon",
+            0.0,
+            0.1,
+            lean if k < 80 else lean + 0.1 * (k - 79),
+            0.0,
+        )
+        for k in range(100)
+    ]
+    c = classify_tipover(recs)
+    assert c.mechanism is Mechanism.ONE_SIDED_SUPPORT and c.t_onset == pytest.approx(79 * DT)
+    assert TipoverRule().history == 10.0
 
 
 def test_history_records_a_rolling_body_and_keeps_two_seconds():
-    hist = TipoverHistory(ROBOT, DT)
+    hist = TipoverHistory(ROBOT, DT, RULE)
     wc = np.ones((N + 1, 2), bool)
     lc = np.zeros(2 * N, bool)
     z = np.zeros((N, 2))

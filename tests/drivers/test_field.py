@@ -105,3 +105,97 @@ def test_belly_random_starts_on_its_boxes_and_recovers():
     for method in ("paper", "auto"):
         m = run_scenario(sc, video=False, method=method).metrics
         assert m.outcome == Outcome.CROSSED and m.recoveries == 1, method
+
+
+# ------------------------------------------------------------ tip-over and righting
+def _run_field(sc, method=None):
+    """The scenario's field run with the twin started at its ``[start] head_roll``."""
+    from snakeshape.control.controller import SnakeController
+    from snakeshape.drivers.field import FieldSupervisor
+    from snakeshape.experiments.runner import autonomy_for
+    from snakeshape.loop import run_loop
+    from snakeshape.sim.twin import MujocoRobot
+
+    twin = MujocoRobot(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw,
+                       sc.initial_joint_angles, sc.period, head_roll=sc.head_roll)  # fmt: skip
+    twin.settle(sc.settle)
+    ctl = SnakeController.from_joint_angles(sc.robot, sc.initial_joint_angles, sc.period)
+    sup = FieldSupervisor(sc.robot, sc.terrain, autonomy_for(sc, method), sc.period)
+    run_loop(twin, ctl, sup, (), sup.max_steps + 1)
+    return sup, twin
+
+
+@pytest.mark.parametrize("name, t_max", [("tipped-side", 8.0), ("tipped-back", 12.0)])
+def test_supervisor_rights_the_twin_and_drives_on(name, t_max):
+    """Started on its side / back: tipped over after ``tip_hold`` (body-wide roll), the
+    RIGHTING state rolls it upright (every link), then shape shift drives it past the goal."""
+    sc = load_scenario(name)
+    sup, twin = _run_field(sc)
+    assert sup.outcome == Outcome.CROSSED
+    kinds = [e.kind for e in sup.events]
+    assert kinds == [EventKind.TIPPED, EventKind.RIGHTING, EventKind.RIGHTED, EventKind.CROSSED]
+    assert sup.events[0].t == pytest.approx(sup.settings.tip_hold - sc.period, abs=1e-9)
+    x = sup.extra_metrics()
+    assert x["righted"] is True and x["tipovers"] == 1 and x["ended_tipped"] is False
+    assert 5.0 < x["righting_time_s"] < t_max
+    ev = x["tipover_events"][0]
+    assert ev["mechanism"] == "NOT_UPRIGHT_IN_HISTORY" and ev["righted"]
+    assert abs(ev["roll_detect_deg"]) > 60.0
+    json.dumps(x)
+    R = twin.data.xmat[twin.link_body_ids].reshape(-1, 3, 3)
+    assert np.all(R[:, 2, 2] > 0.9)  # every link upright at the end
+
+
+def test_without_self_righting_a_tip_over_ends_the_run():
+    from dataclasses import replace
+
+    sc = load_scenario("tipped-side")
+    sc = replace(sc, autonomy=replace(sc.autonomy, self_righting=False))
+    sup, _ = _run_field(sc)
+    assert sup.outcome == Outcome.FAILED and sup.cause == Cause.TIPPED_OVER
+    x = sup.extra_metrics()
+    assert x["tipovers"] == 1 and x["righted"] is False and x["ended_tipped"] is True
+    assert x["righting_time_s"] is None
+
+
+def _runner_passes_head_roll() -> bool:
+    import inspect
+
+    from snakeshape.experiments import runner
+
+    return "head_roll" in inspect.getsource(runner.make_twin)
+
+
+@pytest.mark.xfail(
+    not _runner_passes_head_roll(),
+    strict=True,
+    reason="experiments.runner.make_twin does not pass sc.head_roll yet",
+)
+@pytest.mark.parametrize("name", ["tipped-side", "tipped-back"])
+def test_run_tipped_cli_ends_upright(tmp_path, name):
+    assert main(["run", name, "--no-video", "--quiet", "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["righted"] is True and m["righting_time_s"] > 0 and m["crossed"]
+
+
+def test_contact_estimate_from_the_map():
+    """Flat straight body on the floor: every wheel touches; 5 cm up: none; a 2 cm box
+    under wheel pair 3 is seen only by the wheels that sit on it."""
+    from snakeshape.autonomy.stability import body_pose
+    from snakeshape.drivers.field import estimate_contacts
+    from snakeshape.sim.terrain import flat
+
+    q = np.zeros(ROBOT.n_joints)
+    z0 = ROBOT.wheel_radius
+    on = body_pose(ROBOT, q, None, (0.0, 0.0, z0))
+    forces = np.zeros(ROBOT.n_links)
+    wheel, link = estimate_contacts(ROBOT, flat(), on, forces, 0.012, 0.5)
+    assert wheel.all() and not link.any()
+    up = body_pose(ROBOT, q, None, (0.0, 0.0, z0 + 0.05))
+    assert not estimate_contacts(ROBOT, flat(), up, forces, 0.012, 0.5)[0].any()
+    x3 = -6 * ROBOT.link_length  # wheel pair 3 sits at joint 6
+    box = Terrain((Box(x3, 0.0, 0.04, 0.3, 0.02),), "test")
+    raised = body_pose(ROBOT, q, None, (0.0, 0.0, z0 + 0.02))
+    wheel, _ = estimate_contacts(ROBOT, box, raised, forces + 1.0, 0.012, 0.5)
+    assert wheel[3].all() and wheel.sum() == 2
+    assert estimate_contacts(ROBOT, box, raised, forces + 1.0, 0.012, 0.5)[1].all()

@@ -64,3 +64,36 @@ def test_reading_shapes():
     r = _twin().read()
     assert r.joint_angles.shape == (17,) and r.wheel_speeds.shape == (9, 2)
     assert r.belly_forces.shape == (18,) and r.imu_quat.shape == (4,)
+
+
+@pytest.mark.parametrize(
+    "roll, expect_deg, sides",
+    [(0.0, 0.0, (True, True)), (np.pi / 2, 90.0, (False, True)), (np.pi, 180.0, (True, True))],
+    ids=["upright", "side", "back"],
+)
+def test_start_roll_roll_angles_and_contact_masks(roll, expect_deg, sides):
+    """``head_roll`` starts the robot rolled; ``roll_angles`` reads the full range (on its
+    back ±180°, not 0); ``contact_masks`` names the wheels on the ground: all of them
+    upright, the right ones on its left side, all (their tops) on its back."""
+    tw = MujocoRobot(ROBOT, terrain=flat(), head_position=(0.0, 0.0, 0.08), head_roll=roll)
+    tw.settle(1.0)
+    r = np.degrees(tw.roll_angles())
+    np.testing.assert_allclose(np.abs(r), expect_deg, atol=3.0)
+    wheel, link = tw.contact_masks()
+    assert wheel.shape == (ROBOT.n_wheels + 1, 2) and link.shape == (2 * ROBOT.n_wheels,)
+    active = wheel[1:]  # the head's dummy pair may or may not touch
+    assert tuple(bool(c) for c in active.all(axis=0)) == sides
+    assert not any(active[:, i].any() for i in range(2) if not sides[i])
+    assert not link.any()  # the wheels hold the links off the floor in all three
+
+
+def test_contact_masks_see_a_link_on_a_box():
+    """A box under links 9-10 (the Exp. 4.1 stuck point) shows in the link mask."""
+    from snakeshape.sim.terrain import belly_box
+
+    tw = MujocoRobot(ROBOT, terrain=belly_box(-9 * ROBOT.link_length, height=0.06),
+                     head_position=(0.0, 0.0, 0.1))  # fmt: skip
+    tw.settle(1.0)
+    _, link = tw.contact_masks()
+    assert link[8] or link[9]
+    assert link.sum() <= 3

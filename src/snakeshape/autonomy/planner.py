@@ -12,11 +12,14 @@ same automatically:
    over target points). Options: ``extra_single`` puts an extra target over a
    single stuck point too; ``world_up`` lifts along the world's up (from the head
    IMU) instead of Σ_base z. Both crossed fewer fields in the step-field study.
-2. **Preview.** Each candidate runs the kinematic preview from the commanded shape.
+2. **Preview.** Each candidate runs the kinematic preview from the commanded shape;
+   given the contacts now, it also checks that the centre of mass stays over the
+   support polygon of the contacts the arch keeps (``support_check``).
 3. **Choice.** A candidate passes with no flag (joint limit, excessive input,
-   singularity, target below base) and a lift of at least ``min_clearance`` at
-   every stuck point; the first passing candidate in candidate order wins: the
-   span of Exp. 4.1 first, the stuck point centred in the part.
+   singularity, target below base, centre of mass outside the support) and a lift
+   of at least ``min_clearance`` at every stuck point; the first passing candidate
+   in candidate order wins: the span of Exp. 4.1 first, the stuck point centred in
+   the part.
 
 :func:`paper_plan` is the paper's fixed setting for comparison: the span of
 Exp. 4.1 (four wheel intervals, the stuck interval second) and p_st = (0.25, 0, 0.25).
@@ -30,7 +33,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from snakeshape.autonomy.preview import preview
+from snakeshape.autonomy.preview import SupportCheck, preview
 from snakeshape.autonomy.stuck import StuckPoint
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import SnakeshapeError, require_positive
@@ -48,6 +51,8 @@ class PlannerSettings:
     max_candidates: int = 16
     extra_single: bool = False  # an extra target point over a single stuck point too
     world_up: bool = False  # lift along the world's up (head IMU) instead of Σ_base z
+    support_check: bool = True  # flag plans whose preview leaves the CoM off the support
+    min_support_margin: float = 0.0  # [m] the flag's threshold
     base: LocalSettings = field(default_factory=LocalSettings)
 
     def __post_init__(self) -> None:
@@ -146,9 +151,10 @@ def evaluate_plan(
     settings: LocalSettings,
     points: Sequence[StuckPoint],
     min_clearance: float,
+    support: SupportCheck | None = None,
 ) -> RecoveryPlan:
-    """Preview one candidate and judge it."""
-    res = preview(robot, psi, part, settings, duration=settings.T, dt=0.05)
+    """Preview one candidate and judge it (``support``: also the static-stability flag)."""
+    res = preview(robot, psi, part, settings, duration=settings.T, dt=0.05, support=support)
     m = res.metrics()
     flags = [k for k, v in m["flags"].items() if v]
     joints = [stuck_joint(p) for p in points if part.first_joint < stuck_joint(p) < part.last_joint]
@@ -171,6 +177,7 @@ def plan_recovery(
     settings: PlannerSettings | None = None,
     exclude: Iterable[tuple[int, int, float]] = (),
     up: np.ndarray | None = None,
+    support: SupportCheck | None = None,
 ) -> list[RecoveryPlan]:
     """Ranked recovery plans for ``points`` (passing plans first, best first).
 
@@ -178,6 +185,9 @@ def plan_recovery(
         up: the world's up direction in the head link's frame (from the head IMU:
             ``R_head^T e_z``). Target points are then placed above the part in the
             world's sense, not along a tilted Σ_base z; None assumes the head level.
+        support: the contacts and head attitude now; with ``settings.support_check``
+            a plan whose preview leaves the centre of mass outside the support
+            polygon is flagged (``com_outside_support``) and rejected.
     """
     s = settings or PlannerSettings()
     if not points:
@@ -209,7 +219,10 @@ def plan_recovery(
                     else ()
                 )
                 ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
-                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance))
+                chk = None
+                if support is not None and s.support_check:
+                    chk = replace(support, min_margin=s.min_support_margin)
+                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk))
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
     # fields in the step-field study: other spans tipped the robot over.)

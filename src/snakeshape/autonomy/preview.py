@@ -5,10 +5,20 @@ robot: joint angles integrated by the Euler method from the computed inputs. Her
 the preview runs the very :class:`~snakeshape.control.controller.SnakeController` a robot
 would run, against ideal servos (measured = commanded), and reports what an
 operator checks: errors, d_c(t), V2(t), joint margin, joint speeds, and flags.
+
+Beyond the paper: given the contacts at the start (:class:`SupportCheck`), the
+preview also checks static stability along the way (flag ``com_outside_support``):
+the body placed by the head IMU's orientation (the leading part is held in local
+mode), the contacts those of the start minus the ones the arch lifts (the wheels
+strictly inside the deforming part and the undersides of its links), and the
+centre of mass's margin to their support polygon
+(:func:`~snakeshape.autonomy.stability.static_stability`) sampled every
+``SupportCheck.every`` seconds.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,6 +30,47 @@ from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import require_positive
 from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.kinematics.robot import RobotParams, check_joint_vector, forward_kinematics
+
+
+@dataclass(frozen=True)
+class SupportCheck:
+    """What the static-stability flag needs: the start's contacts and the head's attitude.
+
+    Attributes:
+        wheel_contact: bool (n+1, 2) (pair 0 = the head's dummy pair), at the start.
+        link_contact: bool (2n,) link undersides in contact at the start.
+        head_quat: head IMU orientation (w, x, y, z); None: level.
+        min_margin: the flag is raised when the margin falls below this [m].
+        every: sampling interval of the check [s].
+    """
+
+    wheel_contact: Any
+    link_contact: Any
+    head_quat: Any = None
+    min_margin: float = 0.0
+    every: float = 0.5
+
+
+def support_margins(
+    robot: RobotParams, part: DeformingPart, psi: np.ndarray, check: SupportCheck, dt: float
+) -> np.ndarray:
+    """Static stability margin [m] at every ``check.every`` s of a previewed shape sequence."""
+    from snakeshape.autonomy.stability import static_stability
+
+    wc = np.array(check.wheel_contact, dtype=bool)
+    lc = np.array(check.link_contact, dtype=bool)
+    a, b = part.front_wheel, part.rear_wheel
+    wc[a + 1 : b] = False  # the arch lifts the wheels inside the part
+    lc[2 * a : 2 * b] = False  # and the undersides of links 2a+1 .. 2b
+    stride = max(1, int(round(check.every / dt)))
+    ks = list(range(0, len(psi), stride))
+    if ks[-1] != len(psi) - 1:
+        ks.append(len(psi) - 1)
+    out = np.empty(len(ks))
+    for i, k in enumerate(ks):
+        st = static_stability(robot, psi[k], wc, lc, check.head_quat)
+        out[i] = st.margin if math.isfinite(st.margin) else -math.inf
+    return out
 
 
 @dataclass
@@ -77,6 +128,7 @@ def preview(
     dt: float = 0.05,
     joint_margin: float = 0.05,
     v2_limit: float = 1e8,
+    support: SupportCheck | None = None,
 ) -> PreviewResult:
     """Simulate local control from ``psi0`` with ideal servos (Euler, period ``dt``).
 
@@ -84,7 +136,8 @@ def preview(
     ``joint_limit`` (a joint came within ``joint_margin`` of its limit),
     ``singularity`` (V2 above ``v2_limit`` or σ_min under the damping threshold
     after the first second; a straight start is always singular and is damped),
-    ``target_below_base`` (p_st under Σ_base's xy-plane).
+    ``target_below_base`` (p_st under Σ_base's xy-plane), and with ``support``
+    ``com_outside_support`` (the margin fell below ``support.min_margin``; module doc).
     """
     q0 = check_joint_vector(robot, psi0, "psi0")
     require_positive("dt", dt)
@@ -127,6 +180,9 @@ def preview(
         ),
         "target_below_base": settings.target_point[2] < 0.0,
     }
+    if support is not None:
+        margins = support_margins(robot, part, psi, support, dt)
+        flags["com_outside_support"] = bool(np.min(margins) < support.min_margin)
     return PreviewResult(
         robot, part, settings, t, psi, err, d_c, V, V2, smin, u, scale, heights, flags
     )

@@ -91,10 +91,13 @@ def locate_stuck_points(belly_forces: np.ndarray, threshold: float) -> tuple[Stu
 
 
 def head_roll(quat: np.ndarray) -> float:
-    """Roll of the head link about its own x axis from its (w, x, y, z) quaternion."""
+    """Roll of the head link about its own x axis from its (w, x, y, z) quaternion, in (-π, π].
+
+    ``atan2(R[2, 1], R[2, 2])``: the link's y and z axes against world up (0 upright,
+    ±π on its back; ``asin(R[2, 1])`` would read 0 on its back).
+    """
     w, x, y, z = (float(v) for v in quat)
-    # the link's y axis, z component: R[2, 1] = 2(yz + wx)
-    return math.asin(max(-1.0, min(1.0, 2.0 * (y * z + w * x))))
+    return math.atan2(2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
 
 
 class StuckDetector:

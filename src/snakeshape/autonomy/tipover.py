@@ -16,6 +16,10 @@ this order:
   link undersides, the wheels in the air);
 * ``ONE_SIDED_SUPPORT``: the wheels in contact were all on one side;
 * ``OTHER``: none of these.
+
+Without an upright record in the history (the robot started lying, or lay longer
+than the history) the mechanism is ``NOT_UPRIGHT_IN_HISTORY`` and the numbers are
+those of the first record.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import numpy as np
 
 from snakeshape.autonomy.stability import (
     BodyGeometry,
+    Stability,
     Support,
     body_pose,
     body_roll,
@@ -40,7 +45,7 @@ from snakeshape.autonomy.stability import (
 )
 from snakeshape.errors import SnakeshapeError, require_positive
 from snakeshape.interface import Reading
-from snakeshape.kinematics.robot import RobotParams
+from snakeshape.kinematics.robot import BodyPose, RobotParams
 
 MODES = ("shape_shift", "local", "resume", "righting")
 
@@ -51,6 +56,7 @@ class Mechanism(Enum):
     ARCH_DURING_LOCAL = "arch during local control"
     EDGE_OF_FIELD = "edge of field"
     OTHER = "other"
+    NOT_UPRIGHT_IN_HISTORY = "not upright in the history"
 
 
 @dataclass(frozen=True)
@@ -105,10 +111,10 @@ class TipoverRule:
         history: seconds of records kept by :class:`TipoverHistory`.
     """
 
-    onset_roll: float = math.radians(10.0)
+    onset_roll: float = math.radians(20.0)
     line_margin: float = 0.005
     edge_offset: float = 0.22
-    history: float = 2.0
+    history: float = 10.0
 
     def __post_init__(self) -> None:
         for f in ("onset_roll", "line_margin", "edge_offset", "history"):
@@ -162,7 +168,9 @@ def classify_tipover(
     right = sum(1 for w in pre.wheels if w.endswith("r") and w != "w0r")
     falling = records[i0:]
     margins = np.array([x.margin for x in falling])
-    if pre.mode == "local":
+    if not upright.size:
+        mech = Mechanism.NOT_UPRIGHT_IN_HISTORY
+    elif pre.mode == "local":
         mech = Mechanism.ARCH_DURING_LOCAL
     elif abs(pre.com_y) > r.edge_offset:
         mech = Mechanism.EDGE_OF_FIELD
@@ -219,6 +227,7 @@ class TipoverHistory:
         self.records: deque[PeriodRecord] = deque(
             maxlen=max(2, int(round(self.rule.history / self.period)))
         )
+        self.last_stability: Stability | None = None  # of the last record
 
     def record(
         self,
@@ -230,14 +239,18 @@ class TipoverHistory:
         command: tuple[float, float, float] = (0.0, 0.0, 0.0),
         mode: str = "shape_shift",
         axis_y: float = 0.0,
+        pose: BodyPose | None = None,
     ) -> PeriodRecord:
         """Compute and keep one period's record (contacts as in
-        :func:`~snakeshape.autonomy.stability.contact_set`; ``axis_y``: the field's axis)."""
+        :func:`~snakeshape.autonomy.stability.contact_set`; ``axis_y``: the field's axis;
+        ``pose``: the body's FK from this reading if already computed)."""
         robot = self.robot
-        pose = body_pose(robot, reading.joint_angles, reading.imu_quat, head_position)
+        if pose is None:
+            pose = body_pose(robot, reading.joint_angles, reading.imu_quat, head_position)
         com = centre_of_mass(robot, pose, self.geom)
         pts, labels = contact_set(robot, pose, wheel_contact, link_contact, self.geom)
         st = support_stability(com, pts, labels)
+        self.last_stability = st
         roll = body_roll(pose)
         if self.records:
             prev = self.records[-1].roll

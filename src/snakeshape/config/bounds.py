@@ -79,7 +79,7 @@ SIZE = _b(1e-3, 100.0, "m")
 DURATION = _b(1e-3, 3600.0, "s")
 SEED = _b(0, 2**63 - 1)
 WHEELS = _b(1, 40)
-TERRAIN_KINDS = ("flat", "belly-box", "step", "step-field", "belly-random")
+TERRAIN_KINDS = ("flat", "belly-box", "step", "step-field", "valley-field", "belly-random")
 PHASE_MODES = ("shape_shift", "local")
 METHODS = ("shape-shift", "paper", "auto")
 
@@ -149,6 +149,7 @@ BOUNDS: dict[str, Bound] = {
     "ScenarioFile.period": _b(1e-3, 1.0, "s"),
     "StartTable.head_position": POSITION,
     "StartTable.head_yaw": ANGLE,
+    "StartTable.head_roll": _b(-2 * math.pi, 2 * math.pi, "rad"),
     "StartTable.settle": _b(0.0, 60.0, "s"),
     "Phase.name": Bound(max_len=200),
     "Phase.mode": Bound(choices=PHASE_MODES),
@@ -185,6 +186,15 @@ BOUNDS: dict[str, Bound] = {
     "random_step_field.step": _b(1e-3, 10.0, "m"),
     "random_step_field.max_difference": _b(0.0, 100.0, "m"),
     "random_step_field.max_level": _b(0, 1000),
+    "random_valley_field.seed": SEED,
+    "random_valley_field.x0": POSITION,
+    "random_valley_field.rows": _b(1, 200),
+    "random_valley_field.cols": _b(1, 200),
+    "random_valley_field.cell": _b(0.01, 10.0, "m"),
+    "random_valley_field.unit": _b(1e-3, 10.0, "m"),
+    "random_valley_field.max_level": _b(1, 1000),
+    "random_valley_field.valley_probability": _b(0.0, 1.0),
+    "random_valley_field.post_probability": _b(0.0, 1.0),
     "random_belly_obstacles.seed": SEED,
     "random_belly_obstacles.link_length": _b(0.005, 2.0, "m"),
     "random_belly_obstacles.first_joint": _b(1, 79),
@@ -202,6 +212,19 @@ BOUNDS: dict[str, Bound] = {
     "AutonomySettings.local_duration": _b(0.05, 3600.0, "s"),
     "AutonomySettings.blank_after_resume": _b(0.0, 600.0, "s"),
     "AutonomySettings.clear_margin": _b(-100.0, 100.0, "m"),
+    "AutonomySettings.max_rightings": _b(0, 100),
+    "AutonomySettings.tip_hold": _b(0.01, 60.0, "s"),
+    "AutonomySettings.goal_x": POSITION,
+    "AutonomySettings.wheel_contact_tolerance": _b(1e-4, 0.2, "m"),
+    "AutonomySettings.belly_contact_force": _b(1e-3, 1e4, "N"),
+    "RightingSettings.curvature": _b(0.01, 20.0, "1/m"),
+    "RightingSettings.bend_time": _b(0.05, 60.0, "s"),
+    "RightingSettings.roll_rate": _b(0.01, 10.0, "rad/s"),
+    "RightingSettings.max_lead": _b(0.01, math.pi, "rad"),
+    "RightingSettings.upright_tolerance": _b(1e-3, 1.5, "rad"),
+    "RightingSettings.settle_time": _b(0.05, 60.0, "s"),
+    "RightingSettings.attempts": _b(1, 20),
+    "RightingSettings.timeout": _b(0.1, 600.0, "s"),
     "StuckRule.window": _b(0.05, 600.0, "s"),
     "StuckRule.progress_ratio": _b(1e-3, 0.999),
     "StuckRule.belly_force": _b(1e-3, 1e4, "N"),
@@ -212,6 +235,7 @@ BOUNDS: dict[str, Bound] = {
     "PlannerSettings.heights": _b(1e-3, 2.0, "m", max_items=20),
     "PlannerSettings.min_clearance": _b(1e-4, 2.0, "m"),
     "PlannerSettings.max_candidates": _b(1, 1000),
+    "PlannerSettings.min_support_margin": _b(-1.0, 1.0, "m"),
     "OperatorSettings.speed": _b(1e-4, 2.0, "m/s"),
     "OperatorSettings.lookahead": _b(1e-3, 10.0, "m"),
     "OperatorSettings.clearance": _b(0.0, 1.0, "m"),

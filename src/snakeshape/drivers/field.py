@@ -16,6 +16,21 @@ curve:
   ``min_clearance`` (next to a part's end) the flag-free candidate with the best
   lift is taken.
 
+Every period the supervisor also estimates which wheels and link undersides
+touch the terrain (links: belly force above ``belly_contact_force``; wheels: the
+lowest point of each wheel disc, placed by forward kinematics from the joint
+angles, the head IMU and the head position, within ``wheel_contact_tolerance`` of
+the terrain map: what a real robot with a map and a pose estimate knows), the
+static stability margin over them (:mod:`snakeshape.autonomy.stability`) and the
+body-wide roll, and keeps the last seconds in a
+:class:`~snakeshape.autonomy.tipover.TipoverHistory`. When the body-wide roll (or
+the head's) stays beyond ``rule.max_roll`` for ``tip_hold`` seconds the robot has
+tipped over: the tip-over is classified from that history (the evidence goes to
+the metrics), and, with ``self_righting``, the state :attr:`State.RIGHTING` runs
+:class:`~snakeshape.autonomy.righting.RightingMotion` (lateral rolling, Eq. 2),
+which checks that the body is upright; then shape shift resumes from the righted
+shape (Eq. 17). A run that righted itself and crossed counts as crossed.
+
 The supervisor is an explicit state machine (:class:`State`), one
 :meth:`FieldSupervisor.decide` per period, and uses only the robot's readings:
 joint angles, belly forces, motor torques, the head IMU and the head's position
@@ -26,19 +41,26 @@ and the joint angles (forward kinematics), as a real robot would.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
 from snakeshape.autonomy.planner import RecoveryPlan, Verdict, paper_plan, plan_recovery
-from snakeshape.autonomy.stuck import StuckDetector, StuckReport
+from snakeshape.autonomy.preview import SupportCheck
+from snakeshape.autonomy.righting import RightingMotion
+from snakeshape.autonomy.stability import Stability, body_pose, body_roll, wheel_ground_points
+from snakeshape.autonomy.stuck import StuckDetector, StuckReport, head_roll
+from snakeshape.autonomy.tipover import TipoverHistory
 from snakeshape.autonomy.travel import HeadTravel
 from snakeshape.control.controller import SnakeController
 from snakeshape.drivers.operator import TerrainOperator
 from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
-from snakeshape.kinematics.robot import RobotParams, forward_kinematics
+from snakeshape.kinematics.reconstruct import reconstruct_track
+from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
 from snakeshape.kinematics.so3 import matrix_from_quat
 from snakeshape.loop import HOLD, HeadCommand
 from snakeshape.results import Cause, Event, EventKind, Outcome
@@ -61,6 +83,7 @@ class State(enum.StrEnum):
 
     DRIVE = "drive"  # shape shift, operator steering, detector watching
     RECOVER = "recover"  # local body shape control of the planned part
+    RIGHTING = "righting"  # self-righting after a tip-over
     DONE = "done"  # the run has an outcome
 
 
@@ -76,6 +99,26 @@ class Episode:
 def field_goal_x(terrain: Terrain, margin: float) -> float:
     """The x the tail must pass: the far edge of the terrain's boxes plus ``margin``."""
     return max((b.x + b.length / 2 for b in terrain.boxes), default=0.0) + margin
+
+
+def estimate_contacts(
+    robot: RobotParams,
+    terrain: Terrain,
+    pose: BodyPose,
+    belly_forces: np.ndarray,
+    tolerance: float,
+    belly_force: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Contact masks from what the robot knows: ``(wheel (n+1, 2), link (2n,))``.
+
+    A wheel touches when the lowest point of its disc (FK placed by the head pose)
+    is less than ``tolerance`` above the terrain map under it (below it: pressed
+    against a prism's side); a link when its underside force exceeds ``belly_force``.
+    """
+    low = wheel_ground_points(robot, pose)
+    h = terrain.heights(low[..., 0], low[..., 1])
+    wheel = (low[..., 2] - h) < tolerance
+    return wheel, np.asarray(belly_forces, dtype=float) > belly_force
 
 
 def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> Cause:
@@ -120,6 +163,9 @@ class FieldSupervisor:
         self.operator = TerrainOperator(robot, terrain, settings.operator)
         self.detector = StuckDetector(settings.rule, period)
         self.goal_x = field_goal_x(terrain, settings.clear_margin)
+        if settings.goal_x is not None:
+            self.goal_x = float(settings.goal_x)
+        self.terrain = terrain
         self.max_steps = int(round(settings.time_limit / period))
         self._local_steps = max(1, int(round(settings.local_duration / period)))
         self._blank_resume = int(round(settings.blank_after_resume / period))
@@ -134,12 +180,24 @@ class FieldSupervisor:
         self._blank_until = 0
         self._local_end = 0
         self._v = 0.0
+        self._cmd: HeadCommand = HOLD
+        self.history = TipoverHistory(robot, period)
+        self.stability: Stability | None = None  # of the last period
+        self.tipovers: list[dict[str, Any]] = []  # classification + outcome of each tip-over
+        self.righting: RightingMotion | None = None
+        self._k_tipped = 0  # consecutive periods beyond the roll threshold
+        self._tip_steps = max(1, int(round(settings.tip_hold / period)))
+        self._k_righting = 0
+        self.margin_min = math.inf
+        self.roll_max = 0.0
 
     # ----------------------------------------------------------------- driver
     @property
     def label(self) -> str:
         if self.state == State.RECOVER:
             return f"recover {self.recoveries}"
+        if self.state == State.RIGHTING:
+            return f"righting {len(self.tipovers)}"
         return self.state.value
 
     @property
@@ -149,9 +207,34 @@ class FieldSupervisor:
     def start(self, reading: Reading, controller: SnakeController) -> None:
         self.travel.start(reading)
 
+    @property
+    def rightings(self) -> int:
+        """Tip-overs the robot righted itself from."""
+        return sum(1 for x in self.tipovers if x.get("righted"))
+
     def extra_metrics(self) -> dict[str, object]:
-        """Driver-specific entries merged into ``metrics.json`` (JSON-able values)."""
-        return {}
+        """Driver-specific entries merged into ``metrics.json`` (JSON-able values).
+
+        ``tipovers``: the number of tip-overs; ``righted``: True when the run tipped
+        over and righted itself from every tip-over; ``righting_time_s``: total time
+        of the successful righting motions (None without one); ``tipover_events``: per
+        tip-over the classification (:class:`~snakeshape.autonomy.tipover.TipoverClassification`)
+        and whether and how fast it was righted; ``ended_tipped``; the smallest
+        static stability margin seen while driving [m] and the largest body roll [deg].
+        """
+        times = [x["righting_time_s"] for x in self.tipovers if x.get("righted")]
+        ended = self.outcome == Outcome.FAILED and self.cause == Cause.TIPPED_OVER
+        return {
+            "tipovers": len(self.tipovers),
+            "righted": bool(self.tipovers) and all(x.get("righted") for x in self.tipovers),
+            "rightings": len(times),
+            "righting_time_s": float(sum(times)) if times else None,
+            "ended_tipped": bool(ended),
+            "tipover_events": [dict(x) for x in self.tipovers],
+            "margin_min_m": None if not math.isfinite(self.margin_min) else self.margin_min,
+            "body_roll_max_deg": math.degrees(self.roll_max),
+            "contact_estimate": "wheels: FK + terrain map; links: belly force",
+        }
 
     def decide(
         self, k: int, t: float, reading: Reading, controller: SnakeController
@@ -161,13 +244,26 @@ class FieldSupervisor:
             return None
         self.travel.update(reading, self._v * self.period)
         self._v = 0.0
-        if tail_estimate(self.robot, reading)[0] > self.goal_x:
+        roll = self._observe(t, reading)
+        if self.state != State.RIGHTING and tail_estimate(self.robot, reading)[0] > self.goal_x:
             self.events.append(Event(t, EventKind.CROSSED))
             self._finish(Outcome.CROSSED, None)
             return None
         if k >= self.max_steps:
-            self._finish(Outcome.FAILED, self._time_limit_cause())
+            if self.state == State.RIGHTING:
+                self._end_righting(t, False)
+                self._finish(Outcome.FAILED, Cause.TIPPED_OVER)
+            else:
+                self._finish(Outcome.FAILED, self._time_limit_cause())
             return None
+        if self.state == State.RIGHTING:
+            return self._righting_step(k, t, reading, controller)
+        tipped = abs(roll) > self.settings.rule.max_roll or (
+            abs(head_roll(reading.imu_quat)) > self.settings.rule.max_roll
+        )
+        self._k_tipped = self._k_tipped + 1 if tipped else 0
+        if self._k_tipped >= self._tip_steps:
+            return self._on_tipped(k, t, reading, controller)
         if self.state == State.RECOVER:
             if k < self._local_end:
                 return HOLD
@@ -178,14 +274,108 @@ class FieldSupervisor:
             self._blank_until = k + self._blank_resume
         if k >= self._blank_until:
             rep = self.detector.update(self.travel.commanded, self.travel.distance, reading)
-            if rep is not None:
+            if rep is not None and not rep.tipped_over:  # tip-overs: the sustained rule above
                 self._on_stuck(k, t, rep, reading, controller)
                 if self.state != State.DRIVE:
-                    return None if self.state == State.DONE else HOLD
+                    return self._hold(None if self.state == State.DONE else HOLD)
         assert reading.head_position is not None  # checked by tail_estimate
-        head = self.operator.command(reading.head_position, matrix_from_quat(reading.imu_quat))
+        head = self.operator.command(
+            reading.head_position, matrix_from_quat(reading.imu_quat), self.stability
+        )
         self._v = head.v_c
+        return self._hold(head)
+
+    # ----------------------------------------------------- stability, righting
+    def _hold(self, head: HeadCommand | None) -> HeadCommand | None:
+        self._cmd = HOLD if head is None else head
         return head
+
+    def _mode(self) -> str:
+        if self.state == State.RIGHTING:
+            return "righting"
+        if self.state == State.RECOVER:
+            return "local"
+        return "resume" if self.episodes and self.events and (
+            self.events[-1].kind == EventKind.RESUME
+        ) else "shape_shift"  # fmt: skip
+
+    def _observe(self, t: float, reading: Reading) -> float:
+        """Contacts, stability margin and body roll of this reading (into the history)."""
+        if reading.head_position is None:
+            raise SnakeshapeError("the field supervisor needs the head's position estimate")
+        s = self.settings
+        psi = np.clip(reading.joint_angles, -self.robot.joint_limits, self.robot.joint_limits)
+        pose = body_pose(self.robot, psi, reading.imu_quat, reading.head_position)
+        wheel, link = estimate_contacts(
+            self.robot, self.terrain, pose, reading.belly_forces,
+            s.wheel_contact_tolerance, s.belly_contact_force,
+        )  # fmt: skip
+        c = self._cmd
+        rec = self.history.record(
+            t, reading, wheel, link, reading.head_position, (c.v_c, c.kappa_y, c.kappa_p),
+            self._mode(), 0.0, pose,
+        )  # fmt: skip
+        self.stability = self.history.last_stability
+        roll = body_roll(pose)
+        self.roll_max = max(self.roll_max, abs(roll))
+        if self.state == State.DRIVE and math.isfinite(rec.margin):
+            self.margin_min = min(self.margin_min, rec.margin)
+        return roll
+
+    def _on_tipped(
+        self, k: int, t: float, reading: Reading, ctl: SnakeController
+    ) -> HeadCommand | None:
+        """Classify the tip-over; right the robot (or end the run)."""
+        s = self.settings
+        cls = self.history.classify().to_dict()
+        cls["t"] = t
+        cls["method_state"] = self.state.value
+        self.tipovers.append(cls)
+        self.events.append(Event(t, EventKind.TIPPED, cls["mechanism"].lower()))
+        self._k_tipped = 0
+        if not s.self_righting or len(self.tipovers) > s.max_rightings:
+            cls["righted"] = False
+            self._finish(Outcome.FAILED, Cause.TIPPED_OVER)
+            return None
+        if ctl.mode.value == "local":
+            ctl.resume_shape_shift()
+        self.righting = RightingMotion(self.robot, ctl.psi_cmd, s.righting, self.period)
+        self._k_righting = k
+        self.state = State.RIGHTING
+        self.events.append(Event(t, EventKind.RIGHTING))
+        return self._righting_step(k, t, reading, ctl)
+
+    def _righting_step(
+        self, k: int, t: float, reading: Reading, ctl: SnakeController
+    ) -> HeadCommand | None:
+        """One period of the righting motion: its joint targets through a held curve."""
+        assert self.righting is not None
+        q, _, done = self.righting.step(reading)
+        if done:
+            ok = self.righting.righted
+            self._end_righting(t, ok)
+            if not ok:
+                self._finish(Outcome.FAILED, Cause.TIPPED_OVER)
+                return None
+            ctl.resume_shape_shift()
+            self.detector.reset()
+            self.state = State.DRIVE
+            self._blank_until = k + self._blank_resume
+            self.events.append(Event(t, EventKind.RIGHTED))
+            return self._hold(HOLD)
+        # v_c = 0 on a curve rebuilt (Eq. 17) from the motion's joint targets: the
+        # controller sends exactly q, wheels still
+        ss = ctl.shape_shift
+        ss.reset(reconstruct_track(self.robot, q, ss.s_head), ss.s_head)
+        return self._hold(HOLD)
+
+    def _end_righting(self, t: float, righted: bool) -> None:
+        mot = self.righting
+        rec = self.tipovers[-1]
+        rec["righted"] = bool(righted)
+        rec["righting_time_s"] = mot.elapsed if mot is not None else None
+        rec["righting_attempts"] = mot.attempt if mot is not None else 0
+        self.righting = None
 
     # ---------------------------------------------------------------- helpers
     def _finish(self, outcome: Outcome, cause: Cause | None) -> None:
@@ -221,7 +411,7 @@ class FieldSupervisor:
             if prev is not None and prev.plan is not None and s.method == "auto":
                 self.tried.add(prev.plan.key)  # it did not free the robot here
             up = matrix_from_quat(reading.imu_quat)[2]  # world up in the head frame
-            plan = self.choose_plan(ctl.psi_cmd, rep, up)
+            plan = self.choose_plan(ctl.psi_cmd, rep, up, self._support_now(reading))
             if plan is None:
                 self.events.append(Event(t, EventKind.NO_PLAN))
         self.episodes.append(Episode(rep, plan, t))
@@ -236,8 +426,26 @@ class FieldSupervisor:
             Event(t, EventKind.RECOVER, f"{plan.part.front_wheel}-{plan.part.rear_wheel}")
         )
 
+    def _support_now(self, reading: Reading) -> SupportCheck | None:
+        """The contacts of this period and the head's attitude, for the planner's preview."""
+        recs = self.history.records
+        if not recs:
+            return None
+        r = recs[-1]
+        n = self.robot.n_wheels
+        wheel = np.zeros((n + 1, 2), dtype=bool)
+        for w in r.wheels:
+            wheel[int(w[1:-1]), "lr".index(w[-1])] = True
+        link = np.zeros(self.robot.n_links, dtype=bool)
+        link[[k - 1 for k in r.links]] = True
+        return SupportCheck(wheel, link, np.array(reading.imu_quat, dtype=float))
+
     def choose_plan(
-        self, psi: np.ndarray, report: StuckReport, up: np.ndarray
+        self,
+        psi: np.ndarray,
+        report: StuckReport,
+        up: np.ndarray,
+        support: SupportCheck | None = None,
     ) -> RecoveryPlan | None:
         """The method's plan for ``report`` (None when no plan exists)."""
         robot, s = self.robot, self.settings
@@ -246,9 +454,9 @@ class FieldSupervisor:
         if s.method == "paper":
             return paper_plan(robot, report.points[0], s.planner.base)
         pl = s.planner
-        plans = plan_recovery(robot, psi, report.points, pl, exclude=self.tried, up=up)
+        plans = plan_recovery(robot, psi, report.points, pl, self.tried, up, support)
         if not plans and len(report.points) > 1:  # no single arch covers both: strongest first
-            plans = plan_recovery(robot, psi, report.points[:1], pl, exclude=self.tried, up=up)
+            plans = plan_recovery(robot, psi, report.points[:1], pl, self.tried, up, support)
         passing = [p for p in plans if p.passed]
         if passing:
             return passing[0]

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from snakeshape.autonomy.stability import Stability
 from snakeshape.errors import require_positive
 from snakeshape.kinematics.robot import RobotParams
 from snakeshape.loop import HeadCommand
@@ -110,8 +111,13 @@ class TerrainOperator:
     def path_height(self, x: float) -> float:
         return float(np.interp(x, self.x, self.path))
 
-    def command(self, head: np.ndarray, head_rotation: np.ndarray) -> HeadCommand:
-        """(v_c, κ_y, κ_p) for the head at ``head`` with link-1 rotation ``head_rotation``."""
+    def command(
+        self, head: np.ndarray, head_rotation: np.ndarray, stability: Stability | None = None
+    ) -> HeadCommand:
+        """(v_c, κ_y, κ_p) for the head at ``head`` with link-1 rotation ``head_rotation``.
+
+        ``stability``: the body's static stability this period (slows down when low).
+        """
         s = self.settings
         ex = head_rotation[:, 0]
         pitch = math.atan2(ex[2], math.hypot(ex[0], ex[1]))

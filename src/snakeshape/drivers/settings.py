@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from snakeshape.autonomy.planner import PlannerSettings
+from snakeshape.autonomy.righting import RightingSettings
 from snakeshape.autonomy.stuck import StuckRule
 from snakeshape.config.reader import read_dataclass
 from snakeshape.config.specs import local_settings_from_table  # noqa: F401  (registers [local])
@@ -17,7 +18,20 @@ METHODS = ("shape-shift", "paper", "auto")
 
 @dataclass(frozen=True)
 class AutonomySettings:
-    """How the supervisor runs a field (TOML table ``[autonomy]``)."""
+    """How the supervisor runs a field (TOML table ``[autonomy]``).
+
+    Attributes (beyond the method, limits and nested tables):
+        self_righting: run :class:`~snakeshape.autonomy.righting.RightingMotion` when
+            tipped (every method), then resume; False ends the run tipped over.
+        max_rightings: righting motions per run.
+        tip_hold: the body-wide roll (or the head's) must stay beyond ``rule.max_roll``
+            this long [s] to count as tipped over.
+        goal_x: x the tail must pass [m]; None: the terrain's far edge plus ``clear_margin``.
+        wheel_contact_tolerance: a wheel counts as in contact when its lowest point
+            (FK from the joint angles, head IMU and head position) is less than this
+            above the terrain map [m].
+        belly_contact_force: a link counts as in contact above this underside force [N].
+    """
 
     method: str = "auto"
     time_limit: float = 150.0
@@ -25,9 +39,16 @@ class AutonomySettings:
     local_duration: float = 15.0
     blank_after_resume: float = 2.0
     clear_margin: float = 0.05
+    self_righting: bool = True
+    max_rightings: int = 3
+    tip_hold: float = 0.5
+    goal_x: float | None = None
+    wheel_contact_tolerance: float = 0.012
+    belly_contact_force: float = 0.5
     rule: StuckRule = field(default_factory=StuckRule)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     operator: OperatorSettings = field(default_factory=OperatorSettings)
+    righting: RightingSettings = field(default_factory=RightingSettings)
 
     def __post_init__(self) -> None:
         check_method(self.method)
@@ -35,6 +56,11 @@ class AutonomySettings:
         require_positive("local_duration", self.local_duration)
         if self.max_recoveries < 0:
             raise SnakeshapeError(f"max_recoveries must be ≥ 0, got {self.max_recoveries}")
+        if self.max_rightings < 0:
+            raise SnakeshapeError(f"max_rightings must be ≥ 0, got {self.max_rightings}")
+        require_positive("tip_hold", self.tip_hold)
+        require_positive("wheel_contact_tolerance", self.wheel_contact_tolerance)
+        require_positive("belly_contact_force", self.belly_contact_force)
 
 
 def check_method(method: str) -> str:
@@ -44,6 +70,7 @@ def check_method(method: str) -> str:
 
 
 def autonomy_settings_from_table(table: Any, where: str = "autonomy") -> AutonomySettings:
-    """``[autonomy]`` with its ``[autonomy.rule]``, ``.operator``, ``.planner`` and
-    ``.planner.local`` tables, every key type- and range-checked (ConfigError naming it)."""
+    """``[autonomy]`` with its ``[autonomy.rule]``, ``.operator``, ``.planner``,
+    ``.planner.local`` and ``.righting`` tables, every key type- and range-checked
+    (ConfigError naming it)."""
     return read_dataclass(AutonomySettings, table, where)

@@ -35,6 +35,7 @@ from snakeshape.sim.terrain import (
     flat,
     random_belly_obstacles,
     random_step_field,
+    random_valley_field,
     single_step,
 )
 
@@ -92,6 +93,7 @@ class Scenario:
     success: Success = field(default_factory=Success)
     terrain_params: dict[str, Any] = field(default_factory=dict)
     autonomy: AutonomySettings | None = None
+    head_roll: float = 0.0  # the head link's start roll about its x axis [rad] (π: on its back)
 
     def without_recovery(self) -> Scenario:
         """Local phases replaced by shape shift at the previous phase's command."""
@@ -126,6 +128,7 @@ class StartTable:
 
     head_position: tuple[float, float, float] | None = None  # None: on the floor, at 0
     head_yaw: float = 0.0
+    head_roll: float = 0.0  # about the head link's x axis [rad]: π/2 on its side, π on its back
     settle: float = 1.0
 
 
@@ -140,6 +143,7 @@ class TerrainTable:
 TABLES = ("robot", "sim", "terrain", "start", "phases", "success", "autonomy")
 GENERATORS: dict[str, Callable[..., Terrain]] = {
     "step-field": random_step_field,
+    "valley-field": random_valley_field,
     "belly-random": random_belly_obstacles,
 }
 TERRAIN_KINDS: dict[str, Callable[..., Terrain]] = {
@@ -245,7 +249,7 @@ def scenario_from_dict(data: dict[str, Any], name: str) -> Scenario:
     )  # fmt: skip
     return Scenario(
         top.name or name, top.description, robot, sim, terrain, hp, start.head_yaw, q0,
-        start.settle, top.period, phases, success, terrain_params, autonomy,
+        start.settle, top.period, phases, success, terrain_params, autonomy, start.head_roll,
     )  # fmt: skip
 
 

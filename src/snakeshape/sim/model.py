@@ -105,8 +105,13 @@ def build_mjcf(
     terrain: Terrain | None = None,
     head_position: tuple[float, float, float] = (0.0, 0.0, 0.06),
     head_yaw: float = 0.0,
+    head_roll: float = 0.0,
 ) -> str:
     """MJCF text for ``robot`` on ``terrain``; the head link starts at ``head_position``.
+
+    The head link's start orientation is ``qz(head_yaw) · qx(head_roll)``: yawed about
+    the world's z, then rolled about its own x (``head_roll = π/2`` lies on its left
+    side, ``π`` on its back).
 
     Names: joints ``j1..j{2n-1}``; wheel joints ``w{j}l``/``w{j}r`` (j = 1..n) and
     passive ``w0l``/``w0r``; actuators ``servo{k}``, ``motor{j}l``/``r``; touch
@@ -144,8 +149,10 @@ def build_mjcf(
     for k in range(1, 2 * n + 1):
         pos = _vec(*head_position) if k == 1 else _vec(-l, 0, 0)
         quat = ""
-        if k == 1 and head_yaw:
-            quat = f' quat="{_vec(math.cos(head_yaw / 2), 0, 0, math.sin(head_yaw / 2))}"'
+        if k == 1 and (head_yaw or head_roll):
+            cy, sy = math.cos(head_yaw / 2), math.sin(head_yaw / 2)
+            cr, sr = math.cos(head_roll / 2), math.sin(head_roll / 2)
+            quat = f' quat="{_vec(cy * cr, cy * sr, sy * sr, sy * cr)}"'  # qz(yaw)·qx(roll)
         body = [f'<body name="link{k}" pos="{pos}"{quat}>']
         if k == 1:
             body.append('<freejoint name="root"/>')

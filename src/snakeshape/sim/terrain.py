@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -34,6 +35,24 @@ class Terrain:
     boxes: tuple[Box, ...] = field(default_factory=tuple)
     kind: str = "flat"
     friction: float = 1.0
+
+    @cached_property
+    def _box_array(self) -> np.ndarray:
+        """(m, 5) rows x, y, half length, half width, height."""
+        return np.array(
+            [(b.x, b.y, b.length / 2, b.width / 2, b.height) for b in self.boxes], dtype=float
+        ).reshape(-1, 5)
+
+    def heights(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Terrain height at points ``(x, y)`` (arrays of one shape; 0 on the floor)."""
+        xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        b = self._box_array
+        if not len(b):
+            return np.zeros(np.broadcast(xa, ya).shape)
+        inside = (np.abs(xa[..., None] - b[:, 0]) <= b[:, 2]) & (
+            np.abs(ya[..., None] - b[:, 1]) <= b[:, 3]
+        )
+        return np.max(np.where(inside, b[:, 4], 0.0), axis=-1)
 
     def height_at(self, x: float, y: float = 0.0) -> float:
         h = 0.0
@@ -98,6 +117,61 @@ def random_step_field(
                 boxes.append(Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell,
                                  h[i, j] * step, f"p{i}_{j}"))  # fmt: skip
     return Terrain(tuple(boxes), f"step-field-{seed}")
+
+
+def random_valley_field(
+    seed: int,
+    x0: float = 0.3,
+    rows: int = 12,
+    cols: int = 7,
+    cell: float = 0.09,
+    unit: float = 0.09,
+    max_level: int = 2,
+    valley_probability: float = 0.35,
+    post_probability: float = 0.15,
+) -> Terrain:
+    """Step field of whole-prism height units with valleys and isolated posts.
+
+    As standard (NIST-style) stepfields, heights are whole units (``unit`` = the
+    prism's side, 90 mm: 0, 90 or 180 mm). Along x, rows form a random walk of levels
+    (±1 unit per row); with probability ``valley_probability`` a row becomes a
+    **valley** (the whole row 2 units below its neighbours, at least 0): the robot
+    bridges it between high steps and a link's underside catches on the far edge
+    ("crossing valleys via high steps"). Each cell is then raised or lowered by one
+    unit with probability ``post_probability``: **small footholds** (a lone post a
+    link can come to rest on, wheels off its sides). Neighbouring differences stay
+    within 2 units. Deterministic per ``seed``.
+    """
+    require_positive("cell", cell)
+    require_positive("unit", unit)
+    if rows < 1 or cols < 1 or max_level < 1:
+        raise SnakeshapeError(
+            f"rows, cols and max_level must be ≥ 1, got {rows}, {cols}, {max_level}"
+        )
+    rng = np.random.default_rng(seed)
+    level = np.zeros(rows, dtype=int)
+    cur = int(rng.integers(0, max_level + 1))
+    i = 0
+    while i < rows:
+        if 0 < i < rows - 1 and rng.random() < valley_probability and cur >= 1:
+            level[i] = max(0, cur - 2)  # a valley row between two rows at `cur`
+            level[i + 1] = cur
+            i += 2
+            continue
+        cur = int(np.clip(cur + rng.integers(-1, 2), 0, max_level))
+        level[i] = cur
+        i += 1
+    h = np.repeat(level[:, None], cols, axis=1)
+    posts = rng.random((rows, cols)) < post_probability
+    h = np.where(posts, np.clip(h + rng.choice([-1, 1], size=(rows, cols)), 0, max_level), h)
+    boxes = []
+    y0 = -(cols - 1) / 2 * cell
+    for i in range(rows):
+        for j in range(cols):
+            if h[i, j] > 0:
+                boxes.append(Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell,
+                                 h[i, j] * unit, f"p{i}_{j}"))  # fmt: skip
+    return Terrain(tuple(boxes), f"valley-field-{seed}")
 
 
 def random_belly_obstacles(
