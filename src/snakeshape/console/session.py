@@ -27,6 +27,7 @@ from snakeshape.console.driver import ConsoleCommand, ConsoleDriver, ConsoleStat
 from snakeshape.control.controller import Command, SnakeController
 from snakeshape.drivers.field import field_goal_x
 from snakeshape.drivers.settings import AutonomySettings
+from snakeshape.errors import require_positive
 from snakeshape.experiments.scenario import Scenario
 from snakeshape.interface import Reading, RobotInterface
 from snakeshape.io import write_json
@@ -163,7 +164,8 @@ class ConsoleSession:
         self.scenario = scenario
         self.out = Path(out)
         self.speed = check_speed(speed)
-        self.max_steps = max(2, int(round(time_limit / scenario.period)) + 1)
+        limit = require_positive("--time-limit", time_limit)
+        self.max_steps = max(1, int(round(limit / scenario.period)))
         self.realtime = realtime
         self.report = report
         self.commands: queue.Queue[ConsoleCommand] = queue.Queue()

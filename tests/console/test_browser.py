@@ -1,0 +1,134 @@
+"""The console in a real headless browser (Debian chromium driven by Playwright).
+
+Set SNAKESHAPE_CONSOLE_SCREENSHOT=docs/figures/console-recovery.png to write the
+README's screenshot during the recovery.
+"""
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mujoco")
+pytest.importorskip("viser")
+pw = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = [
+    "--no-sandbox",
+    "--use-gl=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--no-first-run",
+]
+
+pytestmark = pytest.mark.skipif(
+    not (os.path.exists(CHROMIUM) or shutil.which("chromium")),
+    reason="Debian's chromium is not installed (/usr/bin/chromium)",
+)
+
+
+def _wait(cond, timeout, what):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if cond():
+            return time.monotonic() - t0
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    from snakeshape.console.app import ConsoleApp
+    from snakeshape.console.session import ConsoleSession
+    from snakeshape.experiments.scenario import load_scenario
+
+    out = tmp_path_factory.mktemp("console")
+    session = ConsoleSession(load_scenario("stuck-initial"), out, speed=6.0, report=False)
+    app = ConsoleApp(session, "127.0.0.1", 0)
+    with pw.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield app, session, browser
+        browser.close()
+    app.close()
+    session.stop()
+
+
+def _listening_addresses(port: int) -> set[str]:
+    addrs = set()
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        if not os.path.exists(name):
+            continue
+        for line in Path(name).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            host, p = local.split(":")
+            if int(p, 16) == port and state == "0A":  # LISTEN
+                addrs.add(host)
+    return addrs
+
+
+def test_listens_on_loopback_only(console):
+    app, _, _ = console
+    addrs = _listening_addresses(app.port)
+    if not addrs:
+        pytest.skip("/proc/net/tcp not readable here")
+    assert addrs == {"0100007F"}  # 127.0.0.1, nothing on 0.0.0.0 or another interface
+
+
+def test_preview_and_execute_through_the_page_free_the_twin(console):
+    from snakeshape.console.driver import SetHead
+    from snakeshape.loop import HeadCommand
+
+    app, session, browser = console
+    page = browser.new_page(viewport={"width": 1400, "height": 860})
+    page.goto(app.url)
+    for name in ("Preview", "Execute", "Resume", "Suggest", "Take control"):
+        page.get_by_role("button", name=name).wait_for(timeout=30_000)
+    _wait(lambda: app.driver_id is not None, 10, "the page to drive")
+    session.send(SetHead(HeadCommand(0.05)))  # push against the box
+    _wait(lambda: session.status.detector.startswith("stuck"), 20, "the stuck detector")
+    page.get_by_text("stuck at wheels 4-5").first.wait_for(timeout=10_000)  # on the page
+    t0 = time.monotonic()
+    page.get_by_role("button", name="Preview").click(force=True)
+    t1 = time.monotonic()
+    waited = _wait(lambda: app._preview is not None, 5, "the preview")
+    print(
+        f"click {t1 - t0:.2f} s, preview shown {waited:.2f} s after it, "
+        f"preview computed in {app._preview.seconds:.2f} s"
+    )
+    assert app._preview.seconds < 1.0
+    page.get_by_text("flags: none").wait_for(timeout=5000)
+    page.get_by_role("button", name="Execute").click(force=True)
+    _wait(lambda: session.status.mode == "local", 5, "local control")
+    _wait(lambda: sum(session.feed.frame.reading.belly_forces) < 0.5, 15, "belly force to zero")
+    shot = os.environ.get("SNAKESHAPE_CONSOLE_SCREENSHOT")
+    if shot:
+        for b in page.locator("button.mantine-Notification-closeButton").all():
+            b.click()
+        time.sleep(1.5)
+        page.screenshot(path=shot)
+    t_exec = session.status.t
+    _wait(lambda: session.status.t > t_exec + 8.0, 20, "the local motion")
+    page.get_by_role("button", name="Resume").click(force=True)
+    _wait(lambda: session.status.mode == "shape_shift", 5, "shape shift")
+    d0 = session.driver.travel.distance
+    _wait(lambda: session.driver.travel.distance > d0 + 0.1, 20, "resumed travel")
+    kinds = [e.kind.value for e in session.driver.events]
+    assert kinds[-2:] == ["recover", "resume"]
+    page.close()
+
+
+def test_closed_page_does_not_stop_the_loop(console):
+    app, session, browser = console
+    page = browser.new_page()
+    page.goto(app.url)
+    page.get_by_role("button", name="Take control").click(force=True)
+    _wait(lambda: len(app.tabs) >= 1, 10, "the tab")
+    k0 = session.status.k
+    page.close()
+    _wait(lambda: session.status.k > k0 + 20, 10, "periods after the page closed")
+    assert session.alive and session.failure is None
+    assert session.status.head.v_c == 0.0 or app.driver_id is not None  # deadman when it drove
