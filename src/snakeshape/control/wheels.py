@@ -41,16 +41,16 @@ def local_wheel_speeds(part: DeformingPart, psi: np.ndarray, psi_dot: np.ndarray
     vel = cross_rows(W, r) - C  # velocity of each chain point
     speeds = np.zeros((n, 2))
     a = part.front_wheel
-    for j in range(a, n + 1):
-        if j < n:
-            k = 2 * j - 1 - j0  # chain index of joint 2j
-            v, w, B = vel[k], omega[k], frames[k]
-        else:
-            v, w, B = vel[-1], omega[-1], frames[-1]
-        roll = -(v @ B[:, 0])
-        yaw = w @ B[:, 2]
-        pitch = -(w @ B[:, 1])
-        lw, rw = robot.wheel_offset, robot.wheel_radius
-        speeds[j - 1, 0] = (roll - lw * yaw) / rw - pitch
-        speeds[j - 1, 1] = (roll + lw * yaw) / rw - pitch
+    # chain index of joint 2j for wheels a..n-1; the tail wheel sits at the chain's end
+    k = np.append(2 * np.arange(a, n) - 1 - j0, -1)
+    vk = vel[k].copy()
+    vk[-1] = vel[-1]
+    wk = np.vstack([omega[k[:-1]], omega[-1:]])
+    Bk = np.concatenate([frames[k[:-1]], frames[-1:]])
+    roll = -np.einsum("ij,ij->i", vk, Bk[:, :, 0])
+    yaw = np.einsum("ij,ij->i", wk, Bk[:, :, 2])
+    pitch = -np.einsum("ij,ij->i", wk, Bk[:, :, 1])
+    lw, rw = robot.wheel_offset, robot.wheel_radius
+    speeds[a - 1 :, 0] = (roll - lw * yaw) / rw - pitch
+    speeds[a - 1 :, 1] = (roll + lw * yaw) / rw - pitch
     return speeds
