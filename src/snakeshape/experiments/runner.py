@@ -141,6 +141,8 @@ def run_scenario(
                 rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
             )  # fmt: skip
             spans = tuple(driver.spans)
+        # the log's "phase" column indexes these labels
+        metrics = replace(metrics, extra={**metrics.extra, "log_phase_labels": list(log.labels)})
         if out is not None:
             write_json(out / "metrics.json", metrics.to_json())
     return RunResult(metrics, log, spans, vid.path if vid is not None else None)
