@@ -30,6 +30,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
+from matplotlib.ticker import MaxNLocator
 
 from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.robot import RobotParams
@@ -582,7 +583,7 @@ def plot_joint_angles(ax: Axes, robot: RobotParams, psi: np.ndarray, label: str 
     ax.legend(handles=[Patch(color="#0072B2", label="yaw (odd)"),
                        Patch(color="#E69F00", label="pitch (even)"),
                        Line2D([], [], color="k", ls="--", lw=0.8, label="±limit")],
-              loc="best", frameon=False)  # fmt: skip
+              loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # fmt: skip
     ax.set_xlabel("joint")
     ax.set_ylabel("angle [rad]")
     ax.set_xticks(j)
@@ -591,10 +592,13 @@ def plot_joint_angles(ax: Axes, robot: RobotParams, psi: np.ndarray, label: str 
 def _equal_3d(ax: Any, pts: np.ndarray) -> None:
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     c, r = 0.5 * (lo + hi), 0.5 * (hi - lo) + 1e-3
+    r = np.maximum(r, 0.12 * float(r.max()))  # a flat dimension keeps a readable depth
     ax.set_xlim(c[0] - r[0], c[0] + r[0])
     ax.set_ylim(c[1] - r[1], c[1] + r[1])
     ax.set_zlim(c[2] - r[2], c[2] + r[2])
-    ax.set_box_aspect(tuple(2 * r))
+    ax.set_box_aspect(tuple(2 * r), zoom=0.85)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -612,14 +616,15 @@ def curve_figure(
     formats: Iterable[str] = ("png",),
 ) -> list[Path]:
     """3-D curve with the fitted body (equal axis scales), and joint angles against limits."""
-    fig = new_figure(10.0, 4.2)
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    fig = new_figure(11.0, 4.2)
+    grid = fig.add_gridspec(1, 2, width_ratios=[1.25, 1.0])
+    ax = fig.add_subplot(grid[0, 0], projection="3d")
     ax.plot(*curve_points.T, "-", color="0.5", lw=2, label="backbone curve")
     ax.plot(*body_points.T, "o-", color="#D55E00", ms=3, lw=1, label="body (fitted)")
     ax.plot(*body_points[:1].T, "k^", ms=6, label="head")
     _equal_3d(ax, np.vstack([curve_points, body_points]))
     ax.legend(loc="upper left", frameon=False)
-    ax2 = fig.add_subplot(1, 2, 2)
+    ax2 = fig.add_subplot(grid[0, 1])
     plot_joint_angles(ax2, robot, psi)
     ax2.set_title("joint angles")
     if title:
