@@ -79,11 +79,13 @@ def _cmd_preview(args: argparse.Namespace) -> int:
     m["final_joint_angles_rad"] = res.psi[-1]
     write_json(out / "metrics.json", m)
     t = np.r_[res.t, res.t[-1] + spec.period]
-    error_figure(out / "fig9b_error.png", res.t, res.error, "control-point error $e_w$")
-    v2_dc_figure(out / "fig9c_v2_dc.png", res.t, res.V2, res.d_c)
+    since = "time since the switch to local control [s]"
+    error_figure(out / "fig9b_error.png", res.t, res.error, "control-point error $e_w$",
+                 time_label=since)  # fmt: skip
+    v2_dc_figure(out / "fig9c_v2_dc.png", res.t, res.V2, res.d_c, time_label=since)
     joint_limits_figure(
         out / "joint_angles.png", spec.robot, t, res.psi,
-        range(spec.part.first_joint, spec.part.last_joint + 1),
+        range(spec.part.first_joint, spec.part.last_joint + 1), time_label=since,
     )  # fmt: skip
     before = forward_kinematics(spec.robot, res.psi[0]).points
     after = forward_kinematics(spec.robot, res.psi[-1]).points
@@ -111,9 +113,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise SnakeshapeError("run needs SCENARIO and --out DIR (or --list)")
     from snakeshape.experiments.runner import run_scenario
     from snakeshape.io import check_out, prepare_out
+    from snakeshape.report.figures import check_formats
     from snakeshape.report.run_report import write_report
 
     check_out(args.out)
+    formats = check_formats("png," + args.figure_format)
     scenario = load_scenario(args.scenario)
     if (args.seed is not None or args.method is not None) and scenario.autonomy is None:
         raise SnakeshapeError(f"--seed and --method apply to field scenarios, not {scenario.name}")
@@ -138,7 +142,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"snakeshape run: the log so far is in {out}/log.csv, {out}/metrics.json",
               file=sys.stderr)  # fmt: skip
         raise
-    files = write_report(result, scenario, out)
+    from snakeshape.report.html import write_run_page
+
+    files = write_report(result, scenario, out, formats=formats)
+    page = write_run_page(result, scenario, out, command=["snakeshape", *sys.argv[1:]])
     m = result.metrics.to_json()
     if m.get("video_error"):
         print(f"snakeshape run: no video: {m['video_error']}", file=sys.stderr)
@@ -158,6 +165,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         + ", ".join(f.name for f in files)
         + (f", {m['video']}" if m.get("video") else "")
     )
+    print(f"report: {page}")
     return 0
 
 
@@ -212,6 +220,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--seed", type=int, help="field scenarios: the step field's seed")
     r.add_argument("--method", help="field scenarios: shape-shift | paper | auto")
+    r.add_argument("--figure-format", default="png",
+                   help="comma-separated: png, svg, pdf (png is always written)")  # fmt: skip
     r.set_defaults(func=_cmd_run)
     from snakeshape.experiments.commands import register as register_experiments
 
