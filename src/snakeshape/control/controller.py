@@ -184,7 +184,7 @@ class SnakeController:
         new[tr] = np.where(idx % 2 == 0, -iy, -ip)  # 0-based even index = odd joint = yaw
         new = np.clip(self._limit_rate(new), -lim, lim)
         psi_dot = (new - self.psi_cmd) / dt
-        wheels = local_wheel_speeds(part, new, psi_dot)
+        wheels = local_wheel_speeds(part, new, psi_dot, self.local.backend)
         self.psi_cmd = new
         self.k_local += 1
         if not np.all(np.isfinite(new)) or not np.all(np.isfinite(wheels)):

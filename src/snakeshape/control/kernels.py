@@ -511,3 +511,58 @@ def local_step(psi, params, trajectory, targets, t):
     return Step(law.u, law.u_ctrl, law.u_evl, err.e, ch.r, ch.axes, ch.frames, J, ev.V, ev.V1,
                 ev.V2, ev.V3, ev.d_c, pv.sigma_min, pv.damping, law.speed_scale,
                 law.peak)  # fmt: skip
+
+
+@njit(cache=True)
+def wheel_speeds(q, dq, first_wheel, n_wheels, link_length, wheel_offset, wheel_radius):
+    """General wheel rule (:func:`snakeshape.control.wheels.local_wheel_speeds`), compiled.
+
+    ``q``, ``dq``: joint angles and rates from the part's first joint (2a, a pitch
+    joint) to the tail, Σ_base at joint 2a held still; returns motor speeds
+    ``(n_wheels, 2)``, zero for the wheels ahead of wheel ``a = first_wheel``.
+    Wheel j hangs on the link behind joint 2j (chain index 2(j - a)); the tail
+    wheel at the chain's end.
+    """
+    m = q.shape[0]
+    out = np.zeros((n_wheels, 2))
+    B = np.eye(3)
+    r = np.zeros(3)
+    om = np.zeros(3)  # angular velocity of the link behind the joints passed
+    C = np.zeros(3)  # Σ (a_k ψ̇_k) × r_k over the joints passed
+    pitch = True
+    for k in range(m + 1):
+        # velocity of chain point k (joint k, or the tail point): ω × r_k - C
+        vx, vy, vz = _cross(om[0], om[1], om[2], r[0], r[1], r[2])
+        vx, vy, vz = vx - C[0], vy - C[1], vz - C[2]
+        if k < m:
+            c, s = math.cos(q[k]), math.sin(q[k])
+            if pitch:
+                a0, a1, a2 = -B[0, 1], -B[1, 1], -B[2, 1]
+            else:
+                a0, a1, a2 = B[0, 2], B[1, 2], B[2, 2]
+            w0, w1, w2 = a0 * dq[k], a1 * dq[k], a2 * dq[k]
+            x0, y0, z0 = _cross(w0, w1, w2, r[0], r[1], r[2])
+            C[0] += x0
+            C[1] += y0
+            C[2] += z0
+            om[0] += w0
+            om[1] += w1
+            om[2] += w2
+            for i in range(3):
+                x, y, z = B[i, 0], B[i, 1], B[i, 2]
+                if pitch:  # B Ry(-q): x' = c x + s z, z' = -s x + c z
+                    B[i, 0], B[i, 2] = c * x + s * z, -s * x + c * z
+                else:  # B Rz(q): x' = c x + s y, y' = -s x + c y
+                    B[i, 0], B[i, 1] = c * x + s * y, -s * x + c * y
+            pitch = not pitch
+        j = n_wheels if k == m else (first_wheel + k // 2 if k % 2 == 0 else -1)
+        if j > 0:
+            roll = -(vx * B[0, 0] + vy * B[1, 0] + vz * B[2, 0])
+            yaw = om[0] * B[0, 2] + om[1] * B[1, 2] + om[2] * B[2, 2]
+            pt = -(om[0] * B[0, 1] + om[1] * B[1, 1] + om[2] * B[2, 1])
+            out[j - 1, 0] = (roll - wheel_offset * yaw) / wheel_radius - pt
+            out[j - 1, 1] = (roll + wheel_offset * yaw) / wheel_radius - pt
+        if k < m:
+            for i in range(3):
+                r[i] += link_length * B[i, 0]
+    return out

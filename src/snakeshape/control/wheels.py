@@ -13,19 +13,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from snakeshape.control import kernels
 from snakeshape.kinematics.deforming import DeformingPart, chain_kinematics
 from snakeshape.kinematics.so3 import cross_rows
 
 
-def local_wheel_speeds(part: DeformingPart, psi: np.ndarray, psi_dot: np.ndarray) -> np.ndarray:
+def local_wheel_speeds(
+    part: DeformingPart, psi: np.ndarray, psi_dot: np.ndarray, backend: str = "auto"
+) -> np.ndarray:
     """Motor speeds ``(n, 2)`` [rad/s] (left, right) with the leading part held still.
 
     Args:
         part: the deforming part (its front-end wheel is the fixed base).
         psi: full joint vector (2n-1,).
         psi_dot: full joint-rate vector (2n-1,); leading entries are ignored.
+        backend: "numpy", "numba" (:func:`snakeshape.control.kernels.wheel_speeds`) or
+            "auto" (numba when installed); both give the same speeds (tested).
     """
     robot = part.robot
+    if backend != "numpy" and kernels.AVAILABLE:
+        j0 = part.first_joint - 1
+        return kernels.wheel_speeds(
+            np.ascontiguousarray(psi[j0:], dtype=float),
+            np.ascontiguousarray(psi_dot[j0:], dtype=float), part.front_wheel, robot.n_wheels,
+            robot.link_length, robot.wheel_offset, robot.wheel_radius,
+        )  # fmt: skip
     n = robot.n_wheels
     j0 = part.first_joint - 1  # 0-based index of joint 2a
     q = psi[j0:]
