@@ -16,6 +16,7 @@ most ``joint_speed_limit · dt`` per period (counted in ``rate_limited_count``).
 
 from __future__ import annotations
 
+import math
 from enum import StrEnum
 from typing import NamedTuple
 
@@ -83,6 +84,9 @@ class SnakeController:
         self._frozen_track: CurvatureTrack | None = None
         self.rate_limited_count = 0  # periods in which a joint command was rate limited
         self._s_frozen = 0.0
+        self._trail = slice(0, 0)
+        self._trail_edges = np.zeros(0)
+        self._trail_yaw = np.zeros(0, dtype=bool)
 
     @classmethod
     def from_joint_angles(
@@ -122,6 +126,13 @@ class SnakeController:
         self.k_local = 0
         self._frozen_track = self.shape_shift.track.copy()
         self._s_frozen = self.shape_shift.s_head
+        # trailing joints' window edges on the frozen curve: [s_i - l, s_i + l] (shifted
+        # by σ_t each period); [lo..., hi...] so that one interpolation pass gives both
+        self._trail = part.trailing_joints()
+        l = self.robot.link_length
+        s_tr = joint_arclengths(self.robot, self._s_frozen)[self._trail]
+        self._trail_edges = np.concatenate([s_tr - l, s_tr + l])
+        self._trail_yaw = np.arange(self._trail.start, self._trail.stop) % 2 == 0
         self.mode = Mode.LOCAL
 
     def resume_shape_shift(self) -> None:
@@ -169,25 +180,26 @@ class SnakeController:
         info = self.local.step(meas[sl], self.t_local)
         new = self.psi_cmd.copy()
         dc = new[sl] + dt * info.u
-        dc = np.clip(dc, meas[sl] - band, meas[sl] + band)
+        np.minimum(dc, meas[sl] + band, out=dc)
+        np.maximum(dc, meas[sl] - band, out=dc)
         new[sl] = dc
         # trailing part: the stored curve shifted toward the head by σ_t
         T = self.local.settings.T
         t1 = (self.k_local + 1) * dt
         l = robot.link_length
         sigma = l * min(2.0 * t1 / T, 2.0)
-        tr = part.trailing_joints()
-        s_tr = joint_arclengths(robot, self._s_frozen)[tr] + sigma
         assert self._frozen_track is not None
-        iy, ip = self._frozen_track.window_integrals(s_tr - l, s_tr + l)
-        idx = np.arange(tr.start, tr.stop)
-        new[tr] = np.where(idx % 2 == 0, -iy, -ip)  # 0-based even index = odd joint = yaw
-        new = np.clip(self._limit_rate(new), -lim, lim)
+        tr, m = self._trail, self._trail_edges.size // 2
+        fy, fp = self._frozen_track.cumulative(self._trail_edges + sigma)  # one pass
+        new[tr] = np.where(self._trail_yaw, fy[:m] - fy[m:], fp[:m] - fp[m:])  # -∫κ, Eq. 3
+        new = self._limit_rate(new)
+        np.minimum(new, lim, out=new)
+        np.maximum(new, -lim, out=new)
         psi_dot = (new - self.psi_cmd) / dt
         wheels = local_wheel_speeds(part, new, psi_dot, self.local.backend)
         self.psi_cmd = new
         self.k_local += 1
-        if not np.all(np.isfinite(new)) or not np.all(np.isfinite(wheels)):
+        if not (math.isfinite(float(np.add.reduce(new))) and math.isfinite(float(wheels.sum()))):
             raise SnakeshapeError("controller produced a non-finite command")
         return Command(new.copy(), wheels, Mode.LOCAL, info, t1)
 
@@ -195,7 +207,9 @@ class SnakeController:
         """Move from the last command toward ``target`` no faster than the servo limit."""
         r = self.robot.joint_speed_limit * self.dt
         step = target - self.psi_cmd
-        if np.any(np.abs(step) > r):
+        if float(np.maximum.reduce(np.abs(step))) > r:
             self.rate_limited_count += 1
-            return self.psi_cmd + np.clip(step, -r, r)
-        return np.array(target, dtype=float)
+            np.minimum(step, r, out=step)
+            np.maximum(step, -r, out=step)
+            return self.psi_cmd + step
+        return np.asarray(target, dtype=float)
