@@ -256,6 +256,9 @@ def run_study(
     (out / "summary.md").write_text(summary_table(summary), encoding="utf-8")
     write_table(out / "trials", study_rows(results))
     study_figure(out / "study.png", summary)
+    from snakeshape.report.html import write_study_page
+
+    write_study_page(summary, out, out / "trials")
     return summary
 
 

@@ -10,11 +10,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-#: One colour per method, the same as in the run reports (Okabe-Ito palette).
-METHOD_COLORS = {"shape-shift": "#7f7f7f", "paper": "#0072B2", "auto": "#D55E00"}
+from snakeshape.report.figures import METHOD_COLORS, METHOD_SHORT
+
 #: Failure causes, in a fixed order of fixed colours (so figures compare).
 CAUSE_COLORS = ("#E69F00", "#56B4E9", "#CC79A7", "#F0E442", "#009E73", "#000000", "#999999")
-SHORT = {"shape-shift": "shape shift", "paper": "paper", "auto": "auto"}
 
 
 def _save(fig: Figure, path: Path) -> None:
@@ -46,7 +45,7 @@ def study_figure(path: Path, summary: Mapping[str, Any]) -> None:
         n = per[m]["trials"]
         ax.errorbar(i, per[m]["crossed"], yerr=[[per[m]["crossed"] - lo * n], [hi * n -
                     per[m]["crossed"]]], color="k", capsize=4, lw=1)  # fmt: skip
-    ax.set_xticks(x, [SHORT.get(m, m) for m in methods], fontsize=8)
+    ax.set_xticks(x, [METHOD_SHORT.get(m, m) for m in methods], fontsize=8)
     ax.set_ylabel("fields (bar: crossed, whisker: 95 % CI)")
     ax.set_title(f"{summary['scenario']}: {summary['trials']} seeded fields", fontsize=9)
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
@@ -80,7 +79,7 @@ def sweep_figure(
                 i = labels.index(r["variant"])
                 xi = i + (j - (len(methods) - 1) / 2) * width
                 ax.bar(xi, r["rate"], width * 0.9, color=method_color(m),
-                       label=SHORT.get(m, m) if r is data[m][0] else None)  # fmt: skip
+                       label=METHOD_SHORT.get(m, m) if r is data[m][0] else None)  # fmt: skip
                 ax.errorbar(xi, r["rate"], yerr=[[r["rate"] - r["low"]], [r["high"] - r["rate"]]],
                             color="k", capsize=3, lw=1)  # fmt: skip
         ax.set_xticks(np.arange(len(labels)), labels, fontsize=7, rotation=30, ha="right")
