@@ -8,8 +8,9 @@ replaying the actuator commands the closed loop sent, period by period, so both
 simulate the same motion and contacts. The ratio loop/bare is the share of wall
 time left to physics (1.0: control, sensing and logging cost nothing); the rest
 of a period is the per-period work of controller, sensors and logging.
-Both run interleaved, five times each, in one process; the best rate of each is
-printed (the least disturbed by other load on a shared machine).
+Both run interleaved, five times each, in one process, timed in CPU time of this
+process (``time.process_time``: less disturbed than wall time by other load on a
+shared machine; MuJoCo steps on one thread); the best rate of each is printed.
 Run: ``python benchmarks/bench_twin.py``.
 """
 
@@ -35,13 +36,13 @@ class _Recorder:
     def start(self, robot, controller, reading):
         self.robot = robot
         self.ctrl: list[np.ndarray] = []
-        self.t0 = time.perf_counter()
+        self.t0 = time.process_time()
 
     def record(self, k, reading, cmd, head, driver):
         self.ctrl.append(self.robot.data.ctrl.copy())
 
     def close(self, error):
-        self.wall = time.perf_counter() - self.t0
+        self.wall = time.process_time() - self.t0
 
 
 def closed(scenario, out: Path) -> tuple[float, list[np.ndarray]]:
@@ -53,11 +54,11 @@ def closed(scenario, out: Path) -> tuple[float, list[np.ndarray]]:
 def bare(scenario, ctrl: list[np.ndarray]) -> float:
     tw = make_twin(scenario)
     m, d, n = tw.model, tw.data, tw.substeps
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for c in ctrl:
         d.ctrl[:] = c
         mujoco.mj_step(m, d, nstep=n)
-    return len(ctrl) * scenario.period / (time.perf_counter() - t0)
+    return len(ctrl) * scenario.period / (time.process_time() - t0)
 
 
 def scaled(name: str):
