@@ -19,7 +19,7 @@ centre of mass's margin to their support polygon
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -73,6 +73,43 @@ def support_margins(
     return out
 
 
+@dataclass(frozen=True)
+class PreviewSummary:
+    """The summary of a preview; ``flags`` names the raised flags, ``checked`` all."""
+
+    max_position_error_m: float
+    max_orientation_error_rad: float
+    d_c_initial_m: float
+    d_c_at_T_m: float
+    d_c_final_m: float
+    v2_min: float
+    v2_max: float
+    max_joint_ratio: float
+    min_joint_margin_rad: float
+    max_joint_speed_rad_s: float
+    middle_height_initial_m: float
+    middle_height_final_m: float
+    min_sigma: float
+    singular_start: bool
+    flags: tuple[str, ...]
+    checked: tuple[str, ...]
+
+    @property
+    def ok(self) -> bool:
+        return not self.flags
+
+    def to_json(self) -> dict[str, Any]:
+        """The documented JSON form: the numbers, ``flags`` as {name: bool}, ``ok``."""
+        d: dict[str, Any] = {
+            f.name: getattr(self, f.name)
+            for f in fields(self)
+            if f.name not in ("flags", "checked")
+        }
+        d["flags"] = {k: k in self.flags for k in self.checked}
+        d["ok"] = self.ok
+        return d
+
+
 @dataclass
 class PreviewResult:
     """Time series and summary of a kinematic preview (arrays indexed by period)."""
@@ -96,27 +133,32 @@ class PreviewResult:
     def joint_ratio(self) -> np.ndarray:
         return np.max(np.abs(self.psi) / self.robot.joint_limits, axis=1)
 
-    def metrics(self) -> dict[str, Any]:
+    def summary(self) -> PreviewSummary:
+        """What an operator checks, as a frozen record (JSON: :meth:`PreviewSummary.to_json`)."""
         T = self.settings.T
         k_T = int(np.argmin(np.abs(self.t - T)))
-        return {
-            "max_position_error_m": float(np.max(np.linalg.norm(self.error[:, :3], axis=1))),
-            "max_orientation_error_rad": float(np.max(np.linalg.norm(self.error[:, 3:], axis=1))),
-            "d_c_initial_m": float(self.d_c[0]),
-            "d_c_at_T_m": float(self.d_c[k_T]),
-            "d_c_final_m": float(self.d_c[-1]),
-            "v2_min": float(np.min(self.V2)),
-            "v2_max": float(np.max(self.V2)),
-            "max_joint_ratio": float(np.max(self.joint_ratio)),
-            "min_joint_margin_rad": float(np.min(self.robot.joint_limits - np.abs(self.psi))),
-            "max_joint_speed_rad_s": float(np.max(np.abs(self.u))),
-            "middle_height_initial_m": float(self.middle_height[0]),
-            "middle_height_final_m": float(self.middle_height[-1]),
-            "min_sigma": float(np.min(self.sigma_min)),
-            "singular_start": bool(self.sigma_min[0] < self.settings.sigma_eps),
-            "flags": dict(self.flags),
-            "ok": not any(self.flags.values()),
-        }
+        return PreviewSummary(
+            max_position_error_m=float(np.max(np.linalg.norm(self.error[:, :3], axis=1))),
+            max_orientation_error_rad=float(np.max(np.linalg.norm(self.error[:, 3:], axis=1))),
+            d_c_initial_m=float(self.d_c[0]),
+            d_c_at_T_m=float(self.d_c[k_T]),
+            d_c_final_m=float(self.d_c[-1]),
+            v2_min=float(np.min(self.V2)),
+            v2_max=float(np.max(self.V2)),
+            max_joint_ratio=float(np.max(self.joint_ratio)),
+            min_joint_margin_rad=float(np.min(self.robot.joint_limits - np.abs(self.psi))),
+            max_joint_speed_rad_s=float(np.max(np.abs(self.u))),
+            middle_height_initial_m=float(self.middle_height[0]),
+            middle_height_final_m=float(self.middle_height[-1]),
+            min_sigma=float(np.min(self.sigma_min)),
+            singular_start=bool(self.sigma_min[0] < self.settings.sigma_eps),
+            flags=tuple(sorted(k for k, v in self.flags.items() if v)),
+            checked=tuple(sorted(self.flags)),
+        )
+
+    def metrics(self) -> dict[str, Any]:
+        """:meth:`summary` as JSON (the preview command's ``metrics.json``)."""
+        return self.summary().to_json()
 
 
 def preview(
@@ -136,7 +178,8 @@ def preview(
     ``joint_limit`` (a joint came within ``joint_margin`` of its limit),
     ``singularity`` (V2 above ``v2_limit`` or σ_min under the damping threshold
     after the first second; a straight start is always singular and is damped),
-    ``target_below_base`` (p_st under Σ_base's xy-plane), and with ``support``
+    ``target_below_base`` (p_st under Σ_base's xy-plane), ``target_unreachable``
+    (:func:`target_unreachable`), and with ``support``
     ``com_outside_support`` (the margin fell below ``support.min_margin``; module doc).
     """
     q0 = check_joint_vector(robot, psi0, "psi0")
@@ -179,6 +222,7 @@ def preview(
             np.any(V2[settle:] > v2_limit) or np.any(smin[settle:] < sets.sigma_eps)
         ),
         "target_below_base": settings.target_point[2] < 0.0,
+        "target_unreachable": target_unreachable(robot, part, settings.target_point, d_c),
     }
     if support is not None:
         margins = support_margins(robot, part, psi, support, dt)
@@ -186,6 +230,23 @@ def preview(
     return PreviewResult(
         robot, part, settings, t, psi, err, d_c, V, V2, smin, u, scale, heights, flags
     )
+
+
+def target_unreachable(
+    robot: RobotParams, part: DeformingPart, target: ArrayLike, d_c: np.ndarray
+) -> bool:
+    """True when the part cannot approach p_st: it lies more than one link beyond the
+    middle joint's reach from Σ_base (``(middle - first joint) · l``), or the preview
+    closed less than a tenth of a distance d_c that started above two links.
+
+    p_st only attracts the middle joint through the null space (V3), so a point
+    somewhat out of reach still shapes a useful arch; one metres away does not.
+    """
+    l = robot.link_length
+    reach = (part.middle_joint - part.first_joint) * l
+    far = float(np.linalg.norm(np.asarray(target, dtype=float))) > reach + l
+    stalled = bool(d_c.size) and d_c[0] > 2 * l and d_c[-1] > 0.9 * d_c[0]
+    return bool(far or stalled)
 
 
 def _middle_height(robot: RobotParams, part: DeformingPart, psi: np.ndarray, mid: int) -> float:
