@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import enum
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -14,18 +17,34 @@ import numpy as np
 from snakeshape.errors import SnakeshapeError
 
 
-def _plain(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
+def to_plain(x: Any, json_floats: bool = True) -> Any:
+    """``x`` as plain values: dataclasses and mappings as dicts, tuples as lists, enums
+    as their values, numpy as plain numbers; with ``json_floats`` (JSON has no NaN or
+    infinity) NaN becomes ``None`` and infinities ``"inf"``/``"-inf"``."""
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {f.name: to_plain(getattr(x, f.name), json_floats) for f in dataclasses.fields(x)}
+    if isinstance(x, enum.Enum):
+        return to_plain(x.value, json_floats)
+    if isinstance(x, Mapping):
+        return {str(k): to_plain(v, json_floats) for k, v in x.items()}
     if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
+        return [to_plain(v, json_floats) for v in x]
     if isinstance(x, np.ndarray):
-        return _plain(x.tolist())
+        return to_plain(x.tolist(), json_floats)
     if isinstance(x, np.generic):
-        return _plain(x.item())
-    if isinstance(x, float) and not math.isfinite(x):
+        return to_plain(x.item(), json_floats)
+    if json_floats and isinstance(x, float) and not math.isfinite(x):
         return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
     return x
+
+
+def from_plain_float(v: Any) -> float:
+    """Inverse of :func:`to_plain` for a float: ``None`` → NaN, ``"inf"`` → ∞."""
+    if v is None:
+        return math.nan
+    if isinstance(v, str) and v in ("inf", "-inf"):
+        return float(v)
+    return float(v)
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
@@ -38,7 +57,7 @@ def write_json(path: Path, data: dict[str, Any]) -> None:
     full, folder removed, no permission).
     """
     path = Path(path)
-    text = json.dumps(_plain(data), indent=2, allow_nan=False) + "\n"
+    text = json.dumps(to_plain(data), indent=2, allow_nan=False) + "\n"
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "w", encoding="utf-8") as f:

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
 from dataclasses import dataclass, field
 from typing import Any
+
+from snakeshape.errors import SnakeshapeError
+from snakeshape.io import from_plain_float, to_plain
 
 
 class Outcome(enum.StrEnum):
@@ -119,7 +121,7 @@ class RunMetrics:
     """Everything a run reports; ``metrics.json`` is :meth:`to_json`."""
 
     scenario: str
-    kind: str  # "scripted" | "field"
+    kind: str  # "scripted" | "field" | "console"
     outcome: Outcome
     success: bool
     failure_cause: Cause | None
@@ -164,40 +166,55 @@ class RunMetrics:
         return self.sim_seconds / max(self.wall_seconds, 1e-9)
 
     def to_json(self) -> dict[str, Any]:
-        """The documented JSON form (README, "metrics.json")."""
+        """The documented JSON form (README, "metrics.json"); NaN is ``null``.
+
+        ``extra`` entries are added at the top level; one that would shadow a field or a
+        derived key is refused (:class:`~snakeshape.errors.SnakeshapeError`).
+        """
         d: dict[str, Any] = {}
         for f in dataclasses.fields(self):
-            if f.name in ("phases", "events", "episodes", "local", "extra"):
-                continue
-            v = getattr(self, f.name)
-            d[f.name] = v.value if isinstance(v, enum.Enum) else v
+            if f.name not in _NESTED:
+                d[f.name] = to_plain(getattr(self, f.name))
         d["recovered"] = self.success  # the name of the 0.1 metrics
         d["crossed"] = self.outcome == Outcome.CROSSED
         d["stuck_events"] = self.stuck_events
         d["recoveries"] = self.recoveries
         d["real_time_factor"] = self.real_time_factor
         d["phases"] = [
-            {**_plain(p), "duration_s": p.duration_s, "progress_ratio": p.progress_ratio}
+            to_plain({**to_plain(p, False), "duration_s": p.duration_s,
+                      "progress_ratio": p.progress_ratio})
             for p in self.phases
-        ]
+        ]  # fmt: skip
         d["events"] = [{"t": e.t, "kind": e.kind.value, "what": e.what} for e in self.events]
-        d["episodes"] = [_plain(e) for e in self.episodes]
-        local = _plain(self.local) if self.local is not None else {}
-        for k in (f.name for f in dataclasses.fields(LocalMetrics)):
+        d["episodes"] = [to_plain(e) for e in self.episodes]
+        local = to_plain(self.local) if self.local is not None else {}
+        for k in _LOCAL_KEYS:
             d[k] = local.get(k)
-        d.update(self.extra)
+        clash = sorted(set(self.extra) & set(d))
+        if clash:
+            raise SnakeshapeError(f"RunMetrics.extra may not shadow the keys {clash}")
+        d.update(to_plain(self.extra))
         return d
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> RunMetrics:
-        """Read back :meth:`to_json` (unknown keys go to ``extra``)."""
+        """Read back :meth:`to_json` (unknown keys go to ``extra``).
+
+        Raises :class:`~snakeshape.errors.SnakeshapeError` naming a missing or
+        malformed key.
+        """
+        try:
+            return cls._from_json(d)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise SnakeshapeError(f"not a metrics.json of this version: {exc!r}") from None
+
+    @classmethod
+    def _from_json(cls, d: dict[str, Any]) -> RunMetrics:
         names = {f.name for f in dataclasses.fields(cls)}
-        derived = {"recovered", "crossed", "stuck_events", "recoveries", "real_time_factor"}
-        local_keys = {f.name for f in dataclasses.fields(LocalMetrics)}
         kw: dict[str, Any] = {}
         extra: dict[str, Any] = {}
         for k, v in d.items():
-            if k in derived or k in local_keys:
+            if k in _DERIVED or k in _LOCAL_KEYS:
                 continue
             if k in names:
                 kw[k] = v
@@ -205,40 +222,41 @@ class RunMetrics:
                 extra[k] = v
         kw["outcome"] = Outcome(kw["outcome"])
         kw["failure_cause"] = Cause(kw["failure_cause"]) if kw.get("failure_cause") else None
+        for k in ("sim_seconds", "wall_seconds", "time_s"):
+            if k in kw:
+                kw[k] = from_plain_float(kw[k])
         kw["phases"] = tuple(
-            PhaseMetrics(**{k: p[k] for k in _field_names(PhaseMetrics)})
+            PhaseMetrics(
+                p["name"],
+                p["mode"],
+                from_plain_float(p["start_s"]),
+                from_plain_float(p["end_s"]),
+                from_plain_float(p["progress_m"]),
+                None if p["com_progress_m"] is None else from_plain_float(p["com_progress_m"]),
+                from_plain_float(p["commanded_m"]),
+                bool(p["stuck"]),
+            )
             for p in kw.get("phases", ())
         )
         kw["events"] = tuple(
-            Event(e["t"], EventKind(e["kind"]), e["what"][len(e["kind"]) :].strip())
+            Event(float(e["t"]), EventKind(e["kind"]), e["what"][len(e["kind"]) :].strip())
             for e in kw.get("events", ())
         )
         kw["episodes"] = tuple(
             EpisodeRecord(
-                e["t"],
+                float(e["t"]),
                 tuple(StuckPointRecord(**p) for p in e["points"]),
-                e["progress_ratio"],
+                from_plain_float(e["progress_ratio"]),
                 e["plan"],
             )
             for e in kw.get("episodes", ())
         )
         if d.get("max_position_error_m") is not None:
-            kw["local"] = LocalMetrics(**{k: d[k] for k in local_keys})
+            kw["local"] = LocalMetrics(**{k: d[k] for k in _LOCAL_KEYS})
         kw["extra"] = {**kw.get("extra", {}), **extra}
         return cls(**kw)
 
 
-def _field_names(cls: type) -> list[str]:
-    return [f.name for f in dataclasses.fields(cls)]
-
-
-def _plain(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, tuple | list):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, enum.Enum):
-        return obj.value
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+_NESTED = ("phases", "events", "episodes", "local", "extra")
+_DERIVED = ("recovered", "crossed", "stuck_events", "recoveries", "real_time_factor")
+_LOCAL_KEYS = tuple(f.name for f in dataclasses.fields(LocalMetrics))

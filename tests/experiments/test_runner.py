@@ -83,3 +83,26 @@ def test_failed_log_write_ends_with_a_clear_error_and_keeps_metrics(tmp_path, mo
     assert len(rows) == 1 + 3 * 20  # header + the three blocks written
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert "No space left" in m["error"] and m["outcome"] == "error"
+
+
+def test_metrics_json_round_trip_of_a_field_run_written_to_disk(tmp_path):
+    """A field run's metrics.json, as written (NaN as null), reads back to the same result."""
+    from snakeshape.experiments.seeding import field_scenario
+
+    sc = field_scenario(load_scenario("step-field"), 0)
+    m = run_scenario(sc, tmp_path, video=False, method="auto").metrics
+    back = RunMetrics.from_json(json.loads((tmp_path / "metrics.json").read_text()))
+    assert back.to_json() == json.loads((tmp_path / "metrics.json").read_text())
+    assert back.outcome == m.outcome and back.events == m.events and back.phases == m.phases
+
+
+def test_extra_metrics_cannot_shadow_fields_and_bad_json_is_named():
+    from dataclasses import replace
+
+    from snakeshape.errors import SnakeshapeError
+
+    m = RunMetrics("x", "scripted", Outcome.SUCCEEDED, True, None, None, None, 1.0, 1.0)
+    with pytest.raises(SnakeshapeError, match="shadow"):
+        replace(m, extra={"success": "oops"}).to_json()
+    with pytest.raises(SnakeshapeError, match="outcome"):
+        RunMetrics.from_json({"scenario": "x"})

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import base64
 import contextlib
-import dataclasses
 import datetime as _dt
 import enum
 import html
@@ -22,11 +21,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from snakeshape.errors import SnakeshapeError
 from snakeshape.experiments.runner import RunResult
 from snakeshape.experiments.scenario import Scenario, builtin_scenarios
+from snakeshape.io import to_plain
 from snakeshape.report.figures import METHOD_COLORS, METHOD_NAMES, event_markers
 from snakeshape.report.run_report import RUN_FIGURES, run_title
 from snakeshape.results import RunMetrics
@@ -134,22 +132,6 @@ def default_command(m: RunMetrics, out: Path) -> str:
 
 
 # ------------------------------------------------------------------ settings
-def _plain(v: Any) -> Any:
-    if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return {f.name: _plain(getattr(v, f.name)) for f in dataclasses.fields(v)}
-    if isinstance(v, enum.Enum):
-        return v.value
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, tuple | list):
-        return [_plain(x) for x in v]
-    if isinstance(v, Mapping):
-        return {str(k): _plain(x) for k, x in v.items()}
-    return v
-
-
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -183,9 +165,10 @@ def scenario_toml(sc: Scenario) -> str:
         f"description = {_toml_value(' '.join(sc.description.split()))}",
         f"period = {_toml_value(float(sc.period))}",
     ]
-    _toml_table(_plain(sc.robot), "robot", out)
-    _toml_table(_plain(sc.sim), "sim", out)
-    terrain: dict[str, Any] = {"kind": sc.terrain.kind, **_plain(sc.terrain_params)}
+    _toml_table(to_plain(sc.robot, json_floats=False), "robot", out)
+    _toml_table(to_plain(sc.sim, json_floats=False), "sim", out)
+    params = to_plain(sc.terrain_params, json_floats=False)
+    terrain: dict[str, Any] = {"kind": sc.terrain.kind, **params}
     out.append("\n[terrain]")
     for k, v in terrain.items():
         out.append(f"{k} = {_toml_value(v)}")
@@ -198,16 +181,16 @@ def scenario_toml(sc: Scenario) -> str:
     if len(sc.terrain.boxes) > 6:
         out.append("#   …")
     start = {"head_position": list(sc.head_position), "head_yaw": sc.head_yaw, "settle": sc.settle}
-    init = _plain(sc.initial_joint_angles)
+    init = to_plain(sc.initial_joint_angles, json_floats=False)
     if isinstance(init, list) and any(abs(float(x)) > 0 for x in init):
         start["initial_joint_angles"] = init
     _toml_table(start, "start", out)
     for ph in sc.phases:
-        _toml_table(_plain(ph), "phases", out, array=True)
+        _toml_table(to_plain(ph, json_floats=False), "phases", out, array=True)
     if sc.autonomy is None:
-        _toml_table(_plain(sc.success), "success", out)
+        _toml_table(to_plain(sc.success, json_floats=False), "success", out)
     else:
-        _toml_table(_plain(sc.autonomy), "autonomy", out)
+        _toml_table(to_plain(sc.autonomy, json_floats=False), "autonomy", out)
     return "\n".join(out) + "\n"
 
 
@@ -601,5 +584,5 @@ def write_study_page(
 def _e_json(v: Any) -> str:
     import json
 
-    s = json.dumps(_plain(v), default=str)
+    s = json.dumps(to_plain(v, json_floats=False), default=str)
     return s if len(s) <= 300 else s[:297] + "…"
