@@ -24,6 +24,7 @@ from typing import Protocol, runtime_checkable
 
 from snakeshape.control.controller import Command, SnakeController
 from snakeshape.interface import Reading, RobotInterface
+from snakeshape.results import describe_error
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,16 @@ class HeadCommand:
 
 
 HOLD = HeadCommand()
+
+
+@dataclass(frozen=True)
+class PhaseSpan:
+    """Where a phase ran: its name, mode and first/last period index (end exclusive)."""
+
+    name: str
+    mode: str
+    start_step: int
+    end_step: int
 
 
 @runtime_checkable
@@ -103,13 +114,15 @@ def run_loop(
     run produced, then propagate.
     """
     period = robot.period
-    reading = robot.read()
-    driver.start(reading, controller)
-    for o in observers:
-        o.start(robot, controller, reading)
     k = 0
     error: str | None = None
+    started: list[Observer] = []
     try:
+        reading = robot.read()
+        driver.start(reading, controller)
+        for o in observers:
+            o.start(robot, controller, reading)
+            started.append(o)
         while k < max_steps:
             head = driver.decide(k, k * period, reading, controller)
             if head is None:
@@ -123,14 +136,11 @@ def run_loop(
             k += 1
             for o in observers:
                 o.record(k, reading, cmd, head, driver)
-    except KeyboardInterrupt:
-        error = "interrupted"
-        raise
-    except Exception as exc:
-        error = f"{type(exc).__name__}: {exc}"
+    except BaseException as exc:
+        error = describe_error(exc)[0]
         raise
     finally:
-        _close_all(observers, error)
+        _close_all(started, error)
     return LoopSummary(k)
 
 

@@ -37,6 +37,7 @@ class Cause(enum.StrEnum):
     NOT_CLEARED = "tail did not pass the obstacle"
     SIMULATION_ERROR = "simulation error"
     INTERRUPTED = "interrupted"
+    RUN_ERROR = "run error"  # any other failure (e.g. a log that could not be written)
 
 
 class EventKind(enum.StrEnum):
@@ -50,6 +51,16 @@ class EventKind(enum.StrEnum):
     RIGHTING = "righting"
     RIGHTED = "righted"
     CROSSED = "crossed"
+
+
+def describe_error(exc: BaseException) -> tuple[str, Cause]:
+    """The text and the cause a run records for the exception that ended it."""
+    from snakeshape.errors import SimulationError
+
+    if isinstance(exc, KeyboardInterrupt):  # Ctrl-C, or SIGTERM (signals.Terminated)
+        return (str(exc) or "interrupted"), Cause.INTERRUPTED
+    cause = Cause.SIMULATION_ERROR if isinstance(exc, SimulationError) else Cause.RUN_ERROR
+    return f"{type(exc).__name__}: {exc}", cause
 
 
 @dataclass(frozen=True)

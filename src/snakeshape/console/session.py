@@ -34,7 +34,7 @@ from snakeshape.io import write_json
 from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.loop import Driver, HeadCommand, run_loop
 from snakeshape.observers.log import RunLog
-from snakeshape.results import Cause, Outcome, RunMetrics
+from snakeshape.results import Cause, Outcome, RunMetrics, describe_error
 
 
 class Frame(NamedTuple):
@@ -94,7 +94,7 @@ def goal_x(sc: Scenario) -> float | None:
 
 def console_metrics(
     sc: Scenario, driver: ConsoleDriver, log: RunLog, twin: Any, *, wall_seconds: float,
-    error: str | None, rate_limited: int,
+    error: str | None, rate_limited: int, error_cause: Cause | None = None,
 ) -> RunMetrics:  # fmt: skip
     """``metrics.json`` of a console run (kind ``console``): the same fields as a run's.
 
@@ -110,8 +110,7 @@ def console_metrics(
     cleared = None if goal is None or tail is None else bool(tail > goal)
     if error is not None:
         outcome = Outcome.ERROR
-        interrupted = error == "interrupted"
-        cause: Cause | None = Cause.INTERRUPTED if interrupted else Cause.SIMULATION_ERROR
+        cause: Cause | None = error_cause or Cause.RUN_ERROR
     elif cleared:
         outcome, cause = (Outcome.CROSSED if sc.autonomy is not None else Outcome.SUCCEEDED), None
     else:
@@ -251,16 +250,18 @@ class ConsoleSession:
         self.driver = driver
         log = RunLog(sc.robot, self.max_steps, self.out / "log.csv")
         error: str | None = None
+        cause: Cause | None = None
         try:
             run_loop(twin, ctl, driver, [log, self.feed], self.max_steps)
         except Exception as exc:
-            error = f"{type(exc).__name__}: {exc}"
+            error, cause = describe_error(exc)
             driver.error(error)
             driver.end_reason = "error"
         finally:
             self.speed = driver.speed
             m = console_metrics(sc, driver, log, twin, wall_seconds=time.perf_counter() - wall0,
-                                error=error, rate_limited=ctl.rate_limited_count)  # fmt: skip
+                                error=error, rate_limited=ctl.rate_limited_count,
+                                error_cause=cause)  # fmt: skip
             write_json(self.out / "metrics.json", m.to_json())
             self.last_metrics = m
             self.runs += 1

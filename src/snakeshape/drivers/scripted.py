@@ -10,7 +10,7 @@ from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
 from snakeshape.kinematics.deforming import DeformingPart
-from snakeshape.loop import HOLD, HeadCommand
+from snakeshape.loop import HOLD, HeadCommand, PhaseSpan
 
 
 @dataclass(frozen=True)
@@ -23,16 +23,6 @@ class ScriptedPhase:
     head: HeadCommand = HOLD
     part: DeformingPart | None = None
     local: LocalSettings | None = None
-
-
-@dataclass(frozen=True)
-class PhaseSpan:
-    """Where a phase ran: its name, mode and first/last period index (end exclusive)."""
-
-    name: str
-    mode: str
-    start_step: int
-    end_step: int
 
 
 class ScriptedDriver:

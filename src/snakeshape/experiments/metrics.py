@@ -42,7 +42,6 @@ def _delta(x: np.ndarray, a: int, b: int) -> float:
 
 def phase_metrics(sc: Scenario, log: RunLog, spans, stuck_ratio: float) -> tuple[PhaseMetrics, ...]:
     """One :class:`PhaseMetrics` per span of the log."""
-    t = log.column("t")
     dist = log.column("head_distance_m")
     cmd = log.column("commanded_m")
     com = log.block("com_x", 3)
@@ -54,29 +53,37 @@ def phase_metrics(sc: Scenario, log: RunLog, spans, stuck_ratio: float) -> tuple
             continue
         prog = _delta(dist, a, b)
         commanded = _delta(cmd, a, b)
-        c0 = com[a - 1] if a > 0 else com[0]
+        c0 = com[a - 1] if a > 0 else log.start_com
         cprog = float(np.linalg.norm(com[b - 1, :2] - c0[:2]))
         cprog_v: float | None = cprog if math.isfinite(cprog) else None
         out.append(PhaseMetrics(
-            sp.name, sp.mode, float(t[a] - period), float(t[b - 1]), prog, cprog_v, commanded,
+            sp.name, sp.mode, sp.start_step * period, b * period, prog, cprog_v, commanded,
             bool(commanded > 0 and prog < stuck_ratio * commanded),
         ))  # fmt: skip
     return tuple(out)
 
 
 def local_metrics(log: RunLog, period: float) -> LocalMetrics | None:
-    """The Fig. 9 quantities over the local-control periods (None without any)."""
+    """The Fig. 9 quantities of local control (None without any local period).
+
+    Errors are maxima over every local episode, the "after 1 s" one skipping the
+    first second of each; d_c is that of the first episode (the one Fig. 9 shows)
+    at its first and last period.
+    """
     idx = np.flatnonzero(log.modes == 1.0)
     if not idx.size:
         return None
-    e = log.block("e1", 6)[idx]
+    episodes = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+    e = log.block("e1", 6)
     ep = np.linalg.norm(e[:, :3], axis=1)
-    late = ep[int(round(1.0 / period)) :]
+    skip = int(round(1.0 / period))
+    late = np.concatenate([ep[ix[skip:]] for ix in episodes])
     d_c = log.column("d_c_m")
+    first = episodes[0]
     return LocalMetrics(
-        float(np.max(ep)), float(np.max(late)) if late.size else None,
-        float(np.max(np.linalg.norm(e[:, 3:], axis=1))), float(d_c[idx[0]]),
-        float(d_c[idx[-1]]), float(np.nanmax(log.column("V2")[idx])),
+        float(np.max(ep[idx])), float(np.max(late)) if late.size else None,
+        float(np.max(np.linalg.norm(e[idx, 3:], axis=1))), float(d_c[first[0]]),
+        float(d_c[first[-1]]), float(np.nanmax(log.column("V2")[idx])),
     )  # fmt: skip
 
 
@@ -108,7 +115,7 @@ def _mean(x: np.ndarray) -> float | None:
 def scripted_metrics(
     sc: Scenario, driver: ScriptedDriver, log: RunLog, twin: Any, recovery: bool, *,
     wall_seconds: float, error: str | None, rate_limited: int, video: str | None,
-    video_error: str | None,
+    video_error: str | None, error_cause: Cause | None = None,
 ) -> RunMetrics:  # fmt: skip
     """Metrics of a scripted run (phases, recovery forces, Fig. 9 quantities)."""
     s = sc.success
@@ -138,10 +145,7 @@ def scripted_metrics(
     complete = log.n >= driver.total_steps
     success = bool(error is None and complete and moved and cleared is not False)
     if error is not None:
-        outcome, cause = (
-            Outcome.ERROR,
-            (Cause.INTERRUPTED if error == "interrupted" else Cause.SIMULATION_ERROR),
-        )
+        outcome, cause = Outcome.ERROR, error_cause or Cause.RUN_ERROR
     elif success:
         outcome, cause = Outcome.SUCCEEDED, None
     else:

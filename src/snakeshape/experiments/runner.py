@@ -10,22 +10,23 @@ metrics (with the error) and keeps the partial video.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 from snakeshape.control.controller import SnakeController
 from snakeshape.drivers.field import FieldSupervisor
-from snakeshape.drivers.scripted import PhaseSpan, ScriptedDriver, ScriptedPhase
+from snakeshape.drivers.scripted import ScriptedDriver, ScriptedPhase
 from snakeshape.drivers.settings import AutonomySettings, check_method
 from snakeshape.errors import SnakeshapeError
 from snakeshape.experiments.metrics import field_metrics, scripted_metrics
 from snakeshape.experiments.scenario import Scenario
 from snakeshape.io import write_json
 from snakeshape.kinematics.deforming import DeformingPart
-from snakeshape.loop import HeadCommand, Observer, run_loop
+from snakeshape.loop import HeadCommand, Observer, PhaseSpan, run_loop
 from snakeshape.observers.log import RunLog
-from snakeshape.results import Cause, Outcome, RunMetrics
+from snakeshape.results import Cause, Outcome, RunMetrics, describe_error
 from snakeshape.sim.twin import MujocoRobot
 
 
@@ -113,36 +114,45 @@ def run_scenario(
         observers.append(ProgressBar(max_steps - 1, sc.name))
     observers.extend(extra_observers)
     error: str | None = None
+    cause: Cause | None = None
     try:
         run_loop(twin, ctl, driver, observers, max_steps)
-    except KeyboardInterrupt:
-        error = "interrupted"
-        raise
-    except Exception as exc:
-        error = f"{type(exc).__name__}: {exc}"
+    except BaseException as exc:
+        error, cause = describe_error(exc)
         raise
     finally:
-        wall = time.perf_counter() - wall0
-        video_name = vid.path.name if vid is not None and vid.path else None
-        video_error = vid.error if vid is not None else None
-        if isinstance(driver, FieldSupervisor):
-            if error is not None:
-                interrupted = error == "interrupted"
-                driver.outcome = Outcome.ERROR
-                driver.cause = Cause.INTERRUPTED if interrupted else Cause.SIMULATION_ERROR
-            metrics = field_metrics(
-                sc, driver, log, twin, wall_seconds=wall, error=error,
-                rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
-            )  # fmt: skip
-            spans = tuple(log.label_spans())
-        else:
-            metrics = scripted_metrics(
-                sc, driver, log, twin, recovery, wall_seconds=wall, error=error,
-                rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
-            )  # fmt: skip
-            spans = tuple(driver.spans)
-        # the log's "phase" column indexes these labels
-        metrics = replace(metrics, extra={**metrics.extra, "log_phase_labels": list(log.labels)})
-        if out is not None:
-            write_json(out / "metrics.json", metrics.to_json())
+        try:
+            metrics, spans = _finish(sc, driver, log, twin, ctl, recovery, vid, out,
+                                     time.perf_counter() - wall0, error, cause)  # fmt: skip
+        except Exception as exc2:
+            if error is None:
+                raise
+            # the run is already failing: report this, keep the original error
+            print(f"snakeshape: could not write the metrics after the error: {exc2}",
+                  file=sys.stderr)  # fmt: skip
     return RunResult(metrics, log, spans, vid.path if vid is not None else None)
+
+
+def _finish(sc, driver, log, twin, ctl, recovery, vid, out, wall, error, cause):
+    """Metrics of the run (also after an error) and ``metrics.json``."""
+    video_name = vid.path.name if vid is not None and vid.path else None
+    video_error = vid.error if vid is not None else None
+    if isinstance(driver, FieldSupervisor):
+        if error is not None:
+            driver.outcome, driver.cause = Outcome.ERROR, cause
+        metrics = field_metrics(
+            sc, driver, log, twin, wall_seconds=wall, error=error,
+            rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
+        )  # fmt: skip
+        spans = tuple(log.label_spans())
+    else:
+        metrics = scripted_metrics(
+            sc, driver, log, twin, recovery, wall_seconds=wall, error=error, error_cause=cause,
+            rate_limited=ctl.rate_limited_count, video=video_name, video_error=video_error,
+        )  # fmt: skip
+        spans = tuple(driver.spans)
+    # the log's "phase" column indexes these labels
+    metrics = replace(metrics, extra={**metrics.extra, "log_phase_labels": list(log.labels)})
+    if out is not None:
+        write_json(out / "metrics.json", metrics.to_json())
+    return metrics, spans

@@ -3,9 +3,9 @@
 :class:`PeriodLog` turns each period into one row of floats (the columns in
 :func:`log_columns`) without allocating per step; :class:`MemoryLog` keeps the rows
 in an array sized for the run (its memory is fixed when the run starts);
-:class:`CsvLog` writes them to ``log.csv`` in blocks, flushed every second of robot
-time, so an interrupted or failed run keeps what it logged. Ground-truth columns
-(centre of mass, tail, obstacle force) are NaN on a robot without
+:class:`CsvLog` writes them to ``log.csv`` in blocks, flushed every 20 periods (a second
+at the default 0.05 s period), so an interrupted or failed run keeps what it logged.
+Ground-truth columns (centre of mass, tail, obstacle force) are NaN on a robot without
 :class:`~snakeshape.interface.GroundTruth`.
 """
 
@@ -18,11 +18,10 @@ import numpy as np
 
 from snakeshape.autonomy.travel import HeadTravel
 from snakeshape.control.controller import Command, Mode, SnakeController
-from snakeshape.drivers.scripted import PhaseSpan
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import GroundTruth, Reading, RobotInterface
 from snakeshape.kinematics.robot import RobotParams
-from snakeshape.loop import Driver, HeadCommand
+from snakeshape.loop import Driver, HeadCommand, PhaseSpan
 
 MODE_CODE = {Mode.SHAPE_SHIFT: 0.0, Mode.LOCAL: 1.0}
 MODE_NAME = {0: Mode.SHAPE_SHIFT.value, 1: Mode.LOCAL.value}
@@ -61,6 +60,7 @@ class PeriodLog:
         self._label_ids: dict[str, int] = {}
         self.travel = HeadTravel()
         self._truth: GroundTruth | None = None
+        self.start_com = np.full(3, math.nan)  # centre of mass before the first period
         self._period = 0.05
         nj, n = robot.n_joints, robot.n_wheels
         i = self.index
@@ -82,6 +82,7 @@ class PeriodLog:
         self._truth = robot if isinstance(robot, GroundTruth) else None
         self._period = robot.period
         self.travel.start(reading)
+        self.start_com = self._truth.com().copy() if self._truth is not None else self.start_com
 
     def _buffer(self) -> np.ndarray:
         """The row to fill for this period (subclasses may hand out their storage)."""
