@@ -54,7 +54,7 @@ def scripted_phases(sc: Scenario) -> list[ScriptedPhase]:
 def make_twin(sc: Scenario) -> MujocoRobot:
     """The scenario's twin, settled on the terrain."""
     twin = MujocoRobot(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw,
-                       sc.initial_joint_angles, sc.period)  # fmt: skip
+                       sc.initial_joint_angles, sc.period, head_roll=sc.head_roll)  # fmt: skip
     twin.settle(sc.settle)
     return twin
 
