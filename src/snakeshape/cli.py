@@ -181,7 +181,7 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
         from snakeshape.experiments.scenario import load_scenario
 
         sc = load_scenario(args.scenario)
-        xml = build_mjcf(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw)
+        xml = build_mjcf(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw, sc.head_roll)
     else:
         from snakeshape.kinematics.robot import RobotParams
 
