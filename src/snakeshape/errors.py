@@ -41,13 +41,3 @@ def require_positive(name: str, value: float) -> float:
         raise SnakeshapeError(f"{name} must be a finite number > 0, got {value!r}")
     return v
 
-
-def require_range(name: str, value: float, lo: float, hi: float) -> float:
-    """Return ``float(value)`` if ``lo <= value <= hi``, else raise."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SnakeshapeError(f"{name} must be a number in [{lo}, {hi}], got {value!r}") from None
-    if not math.isfinite(v) or not lo <= v <= hi:
-        raise SnakeshapeError(f"{name} must be in [{lo}, {hi}], got {value!r}")
-    return v

@@ -296,9 +296,3 @@ def load_preview_spec(path: str | Path) -> PreviewSpec:
     """Read a preview spec TOML file."""
     return load_spec(path, preview_spec_from_dict)
 
-
-def check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
-    """Refuse keys of ``table`` outside ``allowed`` (kept for callers outside the reader)."""
-    unknown = sorted(map(str, set(table) - allowed))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")

@@ -131,7 +131,7 @@ def scripted_metrics(
         before = slice(max(0, first - k1), first)
         after = slice(max(first, local_idx[-1] - k1), local_idx[-1] + 1)
     else:  # compare the end of the first phase with the end of the run
-        end0 = driver.spans[0].end_step if driver.spans else 1
+        end0 = driver.spans[0].end_step  # a scripted driver has at least one phase
         before = slice(max(0, min(end0, log.n) - k1), min(end0, log.n))
         after = slice(max(0, log.n - k1), log.n)
     common = common_metrics(sc, log, twin)

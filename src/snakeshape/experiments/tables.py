@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -58,10 +57,6 @@ def write_table(stem: Path, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
     df.to_parquet(stem.with_suffix(".parquet"), index=False)
     paths.append(stem.with_suffix(".parquet"))
     return paths
-
-
-def pct(x: float) -> str:
-    return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.0%}"
 
 
 def rate_cell(k: int, n: int, ci: Sequence[float]) -> str:
