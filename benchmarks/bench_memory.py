@@ -61,7 +61,7 @@ def child(seconds: float, video: bool, out: Path) -> dict[str, float]:
             if rec is not None:
                 rec.capture(tw.data, tw.com())
                 if k % 100 == 99:
-                    ffmpeg_hwm = max(ffmpeg_hwm, _hwm_mib(rec._proc.pid))  # type: ignore[union-attr]
+                    ffmpeg_hwm = max(ffmpeg_hwm, _hwm_mib(rec.encoder.pid))  # type: ignore[union-attr]
     finally:
         if rec is not None:
             rec.close()

@@ -94,12 +94,12 @@ def test_preview_and_execute_through_the_page_free_the_twin(console):
     t0 = time.monotonic()
     page.get_by_role("button", name="Preview").click(force=True)
     t1 = time.monotonic()
-    waited = _wait(lambda: app._preview is not None, 5, "the preview")
+    waited = _wait(lambda: app.last_preview is not None, 5, "the preview")
     print(
         f"click {t1 - t0:.2f} s, preview shown {waited:.2f} s after it, "
-        f"preview computed in {app._preview.seconds:.2f} s"
+        f"preview computed in {app.last_preview.seconds:.2f} s"
     )
-    assert app._preview.seconds < 1.0
+    assert app.last_preview.seconds < 1.0
     page.get_by_text("flags: none").wait_for(timeout=5000)
     page.get_by_role("button", name="Execute").click(force=True)
     _wait(lambda: session.status.mode == "local", 5, "local control")

@@ -3,8 +3,8 @@ import pytest
 
 from snakeshape.control.evaluation import (
     EvaluationWeights,
-    _trace_terms,
     evaluate,
+    trace_terms,
     v1_and_grad,
     v2_and_grad,
     v3_and_grad,
@@ -57,7 +57,7 @@ def test_trace_terms_equal_dense_formula(robot, ab):
         G = np.linalg.solve(st.J @ st.J.T, st.J)
         dJ = jacobian_derivative(st)
         dense = np.array([np.trace(G.T @ dJ[k]) for k in range(part.n_c)])
-        np.testing.assert_allclose(_trace_terms(st, G), dense, atol=1e-9)
+        np.testing.assert_allclose(trace_terms(st, G), dense, atol=1e-9)
 
 
 @pytest.mark.parametrize("ab", PARTS)

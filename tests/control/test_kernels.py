@@ -39,7 +39,7 @@ def _configs(part, seed):
 
 def _kernel_inputs(part, settings, q0):
     ctl = LocalController(part, settings, q0, backend="numba")
-    return ctl, ctl._kparams, ctl._ktrajectory, ctl._ktargets
+    return (ctl, *ctl.kernel_inputs)
 
 
 @pytest.mark.parametrize("ab, settings", CASES)
@@ -121,7 +121,7 @@ def test_evaluation_matches_evaluate(robot, ab, settings):
     for q in configs:
         st, ch = part_state(part, q), _kernels.chain(q, robot.link_length)
         pv = damped_pinv(st.J, s.sigma_eps, s.damping_max)
-        a = evaluate(st, q, part.middle_index, s.target_point, w, extra_targets=ctl._extras,
+        a = evaluate(st, q, part.middle_index, s.target_point, w, extra_targets=ctl.extra_targets,
                      pinv=(pv.G, pv.V2, pv.V2_damped))  # fmt: skip
         b = _kernels.evaluation(q, ch, st.J, _kernels.damped_pinv(st.J, s.sigma_eps,
                                 s.damping_max), params, targets)  # fmt: skip

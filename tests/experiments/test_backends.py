@@ -78,7 +78,7 @@ def test_interrupt_in_the_driver_cancels_and_keeps_what_finished():
     with pytest.raises(KeyboardInterrupt):
         run_tasks(bk, [("fast", math.sqrt, (1.0,)), ("slow", time.sleep, (60,))], on_done)
     assert kept == ["fast"]
-    assert all(s.proc is None for s in bk._slots)  # no worker left behind
+    assert bk.live_workers == 0  # no worker left behind
 
 
 @pytest.mark.parametrize(

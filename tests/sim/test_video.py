@@ -178,8 +178,8 @@ def test_interrupted_run_leaves_a_playable_mp4(tmp_path):
 def test_failed_encoder_does_not_stop_the_run(tmp_path):
     tw, rec = _recorder(every=1)
     rec.open(tmp_path / "v.mp4")
-    rec._proc.kill()  # as if the disk filled up
-    rec._proc.wait()
+    rec.encoder.kill()  # as if the disk filled up
+    rec.encoder.wait()
     for _ in range(5):
         tw.advance()
         rec.capture(tw.data, tw.com())
@@ -205,7 +205,7 @@ CHILD = textwrap.dedent(
                 tw.advance()
                 rec.capture(tw.data, tw.com())
                 if k == 14:
-                    print(os.environ["MUJOCO_GL"], rec._proc.pid, flush=True)
+                    print(os.environ["MUJOCO_GL"], rec.encoder.pid, flush=True)
                     if sys.argv[2] == "kill":
                         os.kill(os.getpid(), signal.SIGKILL)
                     if sys.argv[2] in ("kill", "term"):

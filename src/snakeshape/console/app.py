@@ -35,7 +35,7 @@ from snakeshape.console.driver import (
     SetSpeed,
     Step,
 )
-from snakeshape.console.recovery import PreviewSummary, RecoveryDesk
+from snakeshape.console.recovery import PagePreview, RecoveryDesk
 from snakeshape.console.scene import TwinScene
 from snakeshape.console.session import ConsoleSession, autonomy_settings
 from snakeshape.errors import SnakeshapeError
@@ -99,7 +99,7 @@ class ConsoleApp:
         self._lock = threading.Lock()
         self._dragging = False
         self._stop = threading.Event()
-        self._preview: PreviewSummary | None = None
+        self._preview: PagePreview | None = None
         self._messages: deque[str] = deque(maxlen=4)
         n = int(PLOT_SECONDS * SCENE_HZ)
         self._t: deque[float] = deque(maxlen=n)
@@ -116,6 +116,11 @@ class ConsoleApp:
         self._publisher = threading.Thread(target=self._publish_loop, name="console-scene",
                                            daemon=True)  # fmt: skip
         self._publisher.start()
+
+    @property
+    def last_preview(self) -> PagePreview | None:
+        """The preview shown on the page (None until one ran, or after a reset)."""
+        return self._preview
 
     @property
     def url(self) -> str:
@@ -391,7 +396,7 @@ class ConsoleApp:
         if self._allowed(event):
             self._do_preview()
 
-    def _do_preview(self) -> PreviewSummary | None:
+    def _do_preview(self) -> PagePreview | None:
         try:
             summary = self.desk.preview(self._reading())
         except SnakeshapeError as exc:
@@ -400,7 +405,7 @@ class ConsoleApp:
         self._show_preview(summary)
         return summary
 
-    def _show_preview(self, summary: PreviewSummary) -> None:
+    def _show_preview(self, summary: PagePreview) -> None:
         self._preview = summary
         self.preview_md.content = ("**Preview:** " if summary.ok else "**Preview ⚠ flagged:** ") + (
             summary.describe())  # fmt: skip

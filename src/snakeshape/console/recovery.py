@@ -57,7 +57,7 @@ def base_frame(
 
 
 @dataclass(frozen=True)
-class PreviewSummary:
+class PagePreview:
     """A preview as the page shows it: flags, d_c, V2, ghost poses (world points)."""
 
     part: DeformingPart
@@ -107,7 +107,7 @@ class RecoveryDesk:
         self.settings = replace(base or LocalSettings(), switch_back_after=None)
         self.part = DeformingPart(robot, front_wheel, rear_wheel)
         self.planner = planner or PlannerSettings(base=self.settings)
-        self.last: PreviewSummary | None = None
+        self.last: PagePreview | None = None
         self.suggested: RecoveryPlan | None = None
         self._lock = threading.Lock()
 
@@ -147,7 +147,7 @@ class RecoveryDesk:
         return o + Rb @ np.asarray(self.target_point)
 
     # -------------------------------------------------------------- checks
-    def preview(self, reading: Reading) -> PreviewSummary:
+    def preview(self, reading: Reading) -> PagePreview:
         """Kinematic preview of the current plan from the measured shape (ghost poses in
         the world from the head's pose: the leading part is held in local control)."""
         with self._lock:
@@ -160,7 +160,7 @@ class RecoveryDesk:
         idx = [int(round(n * (i + 1) / GHOSTS)) for i in range(GHOSTS)]
         ghosts = tuple(forward_kinematics(self.robot, res.psi[i], pos, R).points for i in idx)
         flags = tuple(k for k, v in res.flags.items() if v)
-        summary = PreviewSummary(part, settings, res, flags, ghosts, time.perf_counter() - t0)
+        summary = PagePreview(part, settings, res, flags, ghosts, time.perf_counter() - t0)
         with self._lock:
             self.last = summary
         return summary
@@ -190,7 +190,7 @@ class RecoveryDesk:
             self.suggested = best
         return best
 
-    def execute(self, reading: Reading, confirmed: bool = False) -> tuple[Execute, PreviewSummary]:
+    def execute(self, reading: Reading, confirmed: bool = False) -> tuple[Execute, PagePreview]:
         """Preview the plan from this reading; the command to execute it, or refuse.
 
         Raises:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from snakeshape.autonomy.stuck import StuckReport
-from snakeshape.console.recovery import PreviewSummary, head_pose, measured_shape
+from snakeshape.console.recovery import PagePreview, head_pose, measured_shape
 from snakeshape.interface import Reading
 from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
@@ -199,7 +199,7 @@ class TwinScene:
             self.target.position = target_world
         return pose
 
-    def show_preview(self, summary: PreviewSummary | None) -> None:
+    def show_preview(self, summary: PagePreview | None) -> None:
         """Ghost poses of a preview (None: hide them)."""
         if summary is None:
             for g in self.ghosts:

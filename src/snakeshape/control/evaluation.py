@@ -82,10 +82,10 @@ def v2_and_grad(state: PartState, damping: float = 0.0) -> tuple[float, np.ndarr
         return math.inf, np.zeros(J.shape[1])
     V2 = 1.0 / det
     G = np.linalg.solve(A, J)
-    return V2, -2.0 * V2 * _trace_terms(state, G)
+    return V2, -2.0 * V2 * trace_terms(state, G)
 
 
-def _trace_terms(state: PartState, G: np.ndarray) -> np.ndarray:
+def trace_terms(state: PartState, G: np.ndarray) -> np.ndarray:
     """``t_k = tr(G^T ∂J/∂ψ_k)`` in O(n_c) (see :func:`v2_and_grad`)."""
     a = state.axes
     Jv = state.J[:3].T
@@ -139,7 +139,7 @@ def evaluate(
         V2, g2 = v2_and_grad(state, damping)
     else:
         G, V2, V2d = pinv
-        g2 = -2.0 * V2d * _trace_terms(state, G) if weights.a2 != 0.0 else np.zeros(psi_c.size)
+        g2 = -2.0 * V2d * trace_terms(state, G) if weights.a2 != 0.0 else np.zeros(psi_c.size)
     V3, d_c, g3 = v3_and_grad(state, middle_index, target)
     for k, point in extra_targets:
         v, _, g = v3_and_grad(state, k, point)

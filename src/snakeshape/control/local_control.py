@@ -158,7 +158,8 @@ class LocalController:
         self._K = settings.K
         self._target = np.asarray(settings.target_point, dtype=float)
         self._speed_limit = part.robot.joint_speed_limit
-        self._extras = []
+        #: extra shape target points as (index in the part, point in Σ_base)
+        self.extra_targets: list[tuple[int, np.ndarray]] = []
         for joint, point in settings.extra_targets:
             k = joint - part.first_joint
             if not 1 <= k < part.n_c:
@@ -166,7 +167,7 @@ class LocalController:
                     f"extra target joint {joint} must lie in the deforming part "
                     f"({part.first_joint + 1}..{part.last_joint})"
                 )
-            self._extras.append((k, np.asarray(point, dtype=float)))
+            self.extra_targets.append((k, np.asarray(point, dtype=float)))
         if backend not in ("auto", "numpy", "numba"):
             raise SnakeshapeError(f"backend must be auto, numpy or numba, got {backend!r}")
         if backend == "numba" and not _kernels.AVAILABLE:
@@ -174,18 +175,17 @@ class LocalController:
         self.backend = "numba" if backend != "numpy" and _kernels.AVAILABLE else "numpy"
         if self.backend == "numba":
             w = settings.weights
-            self._kparams = _kernels.make_params(
+            #: the compiled kernel's inputs (params, trajectory, targets), built once
+            self.kernel_inputs = (_kernels.make_params(
                 part.robot.link_length, self._K, settings.k_v, w.a1, w.a2, w.a3, w.psi_th,
                 settings.sigma_eps, settings.damping_max, self._speed_limit,
-            )  # fmt: skip
-            self._ktrajectory = _kernels.make_trajectory(self.trajectory)
-            self._ktargets = _kernels.make_targets(
-                [part.middle_index] + [k for k, _ in self._extras],
-                [self._target] + [p for _, p in self._extras],
-            )
+            ), _kernels.make_trajectory(self.trajectory), _kernels.make_targets(
+                [part.middle_index] + [k for k, _ in self.extra_targets],
+                [self._target] + [p for _, p in self.extra_targets],
+            ))  # fmt: skip
 
     def _step_compiled(self, psi_c: np.ndarray, t: float) -> LocalStep:
-        o = _kernels.local_step(psi_c, self._kparams, self._ktrajectory, self._ktargets, t)
+        o = _kernels.local_step(psi_c, *self.kernel_inputs, t)
         if not math.isfinite(o.peak):
             raise SnakeshapeError("local control produced a non-finite joint speed")
         st = PartState(o.r, o.axes, o.frames, o.r[-1], o.frames[-1], o.J)
@@ -204,7 +204,7 @@ class LocalController:
         e, nu = pose_error(st, self.trajectory.at(t), self._K)
         pv = damped_pinv(st.J, s.sigma_eps, s.damping_max)
         ev = evaluate(st, psi_c, self.part.middle_index, self._target, s.weights,
-                      extra_targets=self._extras,
+                      extra_targets=self.extra_targets,
                       pinv=(pv.G, pv.V2, pv.V2_damped))  # fmt: skip
         law = control_law(pv.G, st.J, nu, ev.grad, s.k_v, self._speed_limit)
         if not math.isfinite(law.peak):

@@ -123,6 +123,11 @@ class ProcessBackend:
         self._ctx = mp.get_context("spawn")
         self._slots = [_Slot() for _ in range(self.workers)]
 
+    @property
+    def live_workers(self) -> int:
+        """Worker processes currently running."""
+        return sum(1 for s in self._slots if s.proc is not None)
+
     def submit(self, key: str, fn: Callable[..., Any], *args: Any) -> None:
         self._queue.append((key, fn, args, 1))
         self._fill()

@@ -125,6 +125,11 @@ class VideoRecorder:
         """Why encoding stopped early, or ``None``."""
         return self._error
 
+    @property
+    def encoder(self) -> subprocess.Popen[bytes] | None:
+        """The running encoder process (ffmpeg), or ``None`` before ``open``/after ``close``."""
+        return self._proc
+
     def open(self, path: Path, fps: int = 20) -> None:
         """Start encoding to ``path`` (H.264 MP4) at ``fps`` frames per second.
 
