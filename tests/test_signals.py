@@ -15,8 +15,8 @@ CHILD = textwrap.dedent(
     from snakeshape.signals import terminate_as_interrupt, exit_code
     try:
         with terminate_as_interrupt():
-            print("ready", flush=True)  # only once the handler is in place
             try:
+                print("ready", flush=True)  # only once the handler and the cleanup are set
                 time.sleep(30)
             finally:
                 os.kill(os.getpid(), signal.SIGTERM)  # a second one while cleaning up
