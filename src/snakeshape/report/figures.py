@@ -365,6 +365,16 @@ def _local_window(t: np.ndarray, timeline: Timeline) -> tuple[float, float]:
     return rng[0] - pad, rng[1] + pad
 
 
+def _local_panels(t: np.ndarray, timeline: Timeline, height: float) -> tuple:
+    """Two stacked panels over the local phases' window, shaded: (fig, a1, a2, lo, hi, tl)."""
+    fig = new_figure(8.0, height)
+    a1, a2 = fig.subplots(2, 1, sharex=True)
+    lo, hi = _local_window(t, timeline)
+    timeline = timeline.within(lo, hi)
+    shade_time_axes([a1, a2], timeline, names=False)
+    return fig, a1, a2, lo, hi, timeline
+
+
 @styled
 def error_figure(
     path: Path,
@@ -377,11 +387,7 @@ def error_figure(
     formats: Iterable[str] = ("png",),
 ) -> list[Path]:
     """Fig. 9(b): components of e_w = w_d - w (Eq. 12) over time, local phases shaded."""
-    fig = new_figure(8.0, 4.4)
-    a1, a2 = fig.subplots(2, 1, sharex=True)
-    lo, hi = _local_window(t, timeline)
-    timeline = timeline.within(lo, hi)
-    shade_time_axes([a1, a2], timeline, names=False)
+    fig, a1, a2, lo, hi, timeline = _local_panels(t, timeline, 4.4)
     h: list[Any] = []
     colors = ("#0072B2", "#D55E00", "#009E73")
     for i, lab in enumerate(["$e_1$ (x)", "$e_2$ (y)", "$e_3$ (z)"]):
@@ -411,11 +417,7 @@ def v2_dc_figure(
     formats: Iterable[str] = ("png",),
 ) -> list[Path]:
     """Fig. 9(c): the singularity measure V2 (Eq. 20) and the target distance d_c."""
-    fig = new_figure(8.0, 4.0)
-    a1, a2 = fig.subplots(2, 1, sharex=True)
-    lo, hi = _local_window(t, timeline)
-    timeline = timeline.within(lo, hi)
-    shade_time_axes([a1, a2], timeline, names=False)
+    fig, a1, a2, lo, hi, timeline = _local_panels(t, timeline, 4.0)
     h = a1.semilogy(t, v2, color="#0072B2", lw=1.2, label="$V_2 = 1/\\det(JJ^T)$")
     h += a2.plot(t, d_c, color="#D55E00", lw=1.2, label="$d_c$ (distance to the target point)")
     a1.set_ylabel("$V_2$")
