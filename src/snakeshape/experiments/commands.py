@@ -7,6 +7,7 @@ import os
 import sys
 
 from snakeshape.errors import SnakeshapeError
+from snakeshape.signals import terminate_as_interrupt
 
 
 def _methods(text: str) -> tuple[str, ...]:
@@ -27,14 +28,15 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from snakeshape.experiments.tables import summary_table
 
     try:
-        summary = run_study(args.scenario, args.trials, args.seed, args.workers, args.out,
-                            _methods(args.methods), progress=not args.quiet,
-                            backend=args.backend, address=args.address,
-                            retries=args.retries)  # fmt: skip
+        with terminate_as_interrupt():  # SIGTERM like Ctrl-C: finished trials are kept
+            summary = run_study(args.scenario, args.trials, args.seed, args.workers, args.out,
+                                _methods(args.methods), progress=not args.quiet,
+                                backend=args.backend, address=args.address,
+                                retries=args.retries)  # fmt: skip
     except KeyboardInterrupt:
         return _interrupted("study", args.out)
     print(summary_table(summary))
-    print(f"-> {args.out}/summary.json, summary.md, trials.csv, study.png")
+    print(f"-> {args.out}/summary.json, summary.md, trials.csv, study.png, index.html")
     return 1 if summary["lost"] else 0
 
 
@@ -42,8 +44,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from snakeshape.experiments.sweep import run_sweep, sweep_markdown
 
     try:
-        summary = run_sweep(args.sweep, args.out, args.backend, args.workers, args.address,
-                            args.retries, progress=not args.quiet)  # fmt: skip
+        with terminate_as_interrupt():
+            summary = run_sweep(args.sweep, args.out, args.backend, args.workers, args.address,
+                                args.retries, progress=not args.quiet)  # fmt: skip
     except KeyboardInterrupt:
         return _interrupted("sweep", args.out)
     print(sweep_markdown(summary))
