@@ -45,19 +45,21 @@ def test_shape_shift_crosses_an_easy_field():
     assert m.tail_x_final_m > m.goal_x_m
 
 
-def test_auto_recovers_where_shape_shift_alone_fails():
-    """Seed 4: shape shift alone gets stuck between wheels 1 and 2 and tips over; the
-    planner's arch frees the robot and it crosses."""
+def test_tips_on_the_field_rights_itself_and_crosses():
+    """Seed 4 under shape shift: the body leans off its few wheels on the tall prisms and
+    tips over (body-wide roll beyond 60° for 0.5 s); the supervisor records the evidence,
+    rights the robot where it lies and drives on across the field."""
     sc = field_scenario(load_scenario("step-field"), 4)
-    alone = run_scenario(sc, video=False, method="shape-shift").metrics
-    assert alone.outcome != Outcome.CROSSED and alone.stuck_events >= 1
-    m = run_scenario(sc, video=False, method="auto").metrics
-    assert m.stuck_events >= 1 and m.recoveries >= 1
-    p0 = m.episodes[0].points[0]
-    assert (p0.front_wheel, p0.rear_wheel) == (1, 2) and m.episodes[0].plan is not None
-    assert m.outcome == Outcome.CROSSED
-    assert any(e.kind == EventKind.RECOVER for e in m.events)
-    assert m.max_joint_ratio <= 1.0
+    m = run_scenario(sc, video=False, method="shape-shift").metrics
+    kinds = [e.kind for e in m.events]
+    assert kinds[:3] == [EventKind.TIPPED, EventKind.RIGHTING, EventKind.RIGHTED]
+    assert m.outcome == Outcome.CROSSED and m.max_joint_ratio <= 1.0
+    x = m.extra
+    assert x["tipovers"] == 1 and x["righted"] is True and x["ended_tipped"] is False
+    ev = x["tipover_events"][0]
+    assert ev["roll_detect_deg"] > 60.0 and ev["righted"] and ev["mode"] == "shape_shift"
+    assert len(ev["wheels_onset"]) <= 6  # a bridge on a few wheels before it leans
+    assert ev["com_height_m"] > 0.1
 
 
 def test_failure_causes():
@@ -199,3 +201,33 @@ def test_contact_estimate_from_the_map():
     wheel, _ = estimate_contacts(ROBOT, box, raised, forces + 1.0, 0.012, 0.5)
     assert wheel[3].all() and wheel.sum() == 2
     assert estimate_contacts(ROBOT, box, raised, forces + 1.0, 0.012, 0.5)[1].all()
+
+
+def test_operator_weave_speed_and_roll_compensation():
+    """The weave adds A sin(2πx/λ) to the lane; the speed falls with the force angle down
+    to its floor; the roll compensation turns the head command by θ = -g φ_head."""
+    import math
+
+    from snakeshape.autonomy.stability import static_stability
+    from snakeshape.drivers.operator import OperatorSettings
+
+    s = OperatorSettings(weave_amplitude=0.05, weave_wavelength=0.6, slow_force_angle=0.4,
+                         min_speed_fraction=0.5, roll_compensation=0.5)  # fmt: skip
+    op = TerrainOperator(ROBOT, Terrain(), s)
+    assert op.lane == 0.0
+    assert op.lane_y(0.15) == pytest.approx(0.05) and op.lane_y(0.45) == pytest.approx(-0.05)
+    q = np.zeros(ROBOT.n_joints)
+    n = ROBOT.n_wheels
+    flat = static_stability(ROBOT, q, np.ones((n + 1, 2), bool), np.zeros(2 * n, bool))
+    fa = flat.force_angle  # atan(l_w / r_w) = 47°: above 0.4 rad, full speed
+    assert fa > 0.4 and op.speed(flat) == s.speed
+    low = flat._replace(force_angle=0.3)
+    assert op.speed(low) == pytest.approx(s.speed * 0.75)
+    assert op.speed(flat._replace(force_angle=math.nan)) == pytest.approx(0.5 * s.speed)
+    assert op.speed(None) == s.speed
+    phi = 0.3
+    R = np.array([[1, 0, 0], [0, math.cos(phi), -math.sin(phi)], [0, math.sin(phi), math.cos(phi)]])
+    cmd = op.command(np.array([0.0, 0.0, 0.06]), R, flat)
+    assert cmd.roll == pytest.approx(-0.5 * phi) and cmd.v_c == s.speed
+    plain = TerrainOperator(ROBOT, Terrain()).command(np.array([0.0, 0.0, 0.06]), R)
+    assert plain.roll == 0.0

@@ -246,6 +246,12 @@ BOUNDS: dict[str, Bound] = {
     "OperatorSettings.resolution": _b(1e-4, 1.0, "m"),
     "OperatorSettings.lane": _b(-10.0, 10.0, "m"),
     "OperatorSettings.lane_range": _b(0.0, 10.0, "m"),
+    "OperatorSettings.weave_amplitude": _b(0.0, 1.0, "m"),
+    "OperatorSettings.weave_wavelength": _b(0.05, 10.0, "m"),
+    "OperatorSettings.slow_force_angle": _b(0.0, 1.5, "rad"),
+    "OperatorSettings.min_speed_fraction": _b(0.01, 1.0),
+    "OperatorSettings.roll_compensation": _b(0.0, 2.0),
+    "OperatorSettings.lane_height_weight": _b(0.0, 100.0),
 }
 
 MAX_PRISMS = 4000

@@ -23,10 +23,11 @@ angles, the head IMU and the head position, within ``wheel_contact_tolerance`` o
 the terrain map: what a real robot with a map and a pose estimate knows), the
 static stability margin over them (:mod:`snakeshape.autonomy.stability`) and the
 body-wide roll, and keeps the last seconds in a
-:class:`~snakeshape.autonomy.tipover.TipoverHistory`. When the body-wide roll (or
-the head's) stays beyond ``rule.max_roll`` for ``tip_hold`` seconds the robot has
-tipped over: the tip-over is classified from that history (the evidence goes to
-the metrics), and, with ``self_righting``, the state :attr:`State.RIGHTING` runs
+:class:`~snakeshape.autonomy.tipover.TipoverHistory`. When the body-wide roll
+stays beyond ``rule.max_roll`` for ``tip_hold`` seconds the robot has tipped over
+(the head alone may roll past it on a prism's edge while the body stands): the
+tip-over is classified from that history (the evidence goes to the metrics), and,
+with ``self_righting``, the state :attr:`State.RIGHTING` runs
 :class:`~snakeshape.autonomy.righting.RightingMotion` (lateral rolling, Eq. 2),
 which checks that the body is upright; then shape shift resumes from the righted
 shape (Eq. 17). A run that righted itself and crossed counts as crossed.
@@ -51,7 +52,7 @@ from snakeshape.autonomy.planner import RecoveryPlan, Verdict, paper_plan, plan_
 from snakeshape.autonomy.preview import SupportCheck
 from snakeshape.autonomy.righting import RightingMotion
 from snakeshape.autonomy.stability import Stability, body_pose, body_roll, wheel_ground_points
-from snakeshape.autonomy.stuck import StuckDetector, StuckReport, head_roll
+from snakeshape.autonomy.stuck import StuckDetector, StuckReport
 from snakeshape.autonomy.tipover import TipoverHistory
 from snakeshape.autonomy.travel import HeadTravel
 from snakeshape.control.controller import SnakeController
@@ -258,9 +259,7 @@ class FieldSupervisor:
             return None
         if self.state == State.RIGHTING:
             return self._righting_step(k, t, reading, controller)
-        tipped = abs(roll) > self.settings.rule.max_roll or (
-            abs(head_roll(reading.imu_quat)) > self.settings.rule.max_roll
-        )
+        tipped = abs(roll) > self.settings.rule.max_roll  # the body, not the head alone
         self._k_tipped = self._k_tipped + 1 if tipped else 0
         if self._k_tipped >= self._tip_steps:
             return self._on_tipped(k, t, reading, controller)

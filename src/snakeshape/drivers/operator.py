@@ -17,8 +17,21 @@ policy does it from the terrain map and the head's measured pose:
 * **Lane.** Like an operator picking a line, it drives along the straight lane
   y = const (within ``lane_range``) whose left and right wheel tracks see the
   smallest height differences (sum of squares along the terrain): a 180 mm step
-  between the left and right wheels tips the robot over.
-* **Speed.** Constant ``speed``.
+  between the left and right wheels tips the robot over. With ``lane_height_weight``
+  w > 0 the risk also counts w × the sum of squared heights under the lane's centre
+  line (a lane over lower prisms keeps the centre of mass lower).
+* **Weave** (a wider yaw posture): the horizontal target is the lane plus
+  ``weave_amplitude`` sin(2π x / ``weave_wavelength``); the body, following the
+  head's curve (shape shift), lies in a zig-zag whose wheels spread across the
+  lane, so the support polygon is wider than the straight body's 2 l_w.
+* **Roll compensation** (Eq. 2): with ``roll_compensation`` = g > 0 the head
+  command is rotated about the head's tangent by θ = -g φ, φ the head IMU's roll
+  (``atan2(R[2, 1], R[2, 2])``): a rolled head then still bends the curve in the
+  world's vertical and horizontal planes instead of in its own tilted ones.
+* **Speed.** ``speed``, slowed where the body's static stability is low: with
+  ``slow_force_angle`` > 0, scaled by the force angle (Papadopoulos & Rey; from
+  the joint angles, head IMU and estimated contacts) over ``slow_force_angle``,
+  down to ``min_speed_fraction`` (at a force angle ≤ 0 or without a polygon).
 """
 
 from __future__ import annotations
@@ -46,10 +59,17 @@ class OperatorSettings:
     max_curvature_fraction: float = 0.6
     resolution: float = 0.005
     lane: float | None = None  # None: choose the lane from the terrain
-    lane_range: float = 0.18
+    lane_range: float = 0.12  # 0.18 reached the field's side edges (docs/stepfield.md)
+    weave_amplitude: float = 0.0  # [m] lateral weave about the lane (0: straight)
+    weave_wavelength: float = 0.6  # [m]
+    slow_force_angle: float = 0.35  # [rad] full speed above this force angle (0: constant)
+    min_speed_fraction: float = 0.5
+    roll_compensation: float = 0.5  # gain g of θ = -g φ_head (Eq. 2); 0: off
+    lane_height_weight: float = 0.0  # weight of the lane's heights in its risk
 
     def __post_init__(self) -> None:
-        for f in ("speed", "lookahead", "slope", "track", "max_curvature_fraction", "resolution"):
+        for f in ("speed", "lookahead", "slope", "track", "max_curvature_fraction", "resolution",
+                  "weave_wavelength", "min_speed_fraction"):  # fmt: skip
             require_positive(f, getattr(self, f))
 
 
@@ -94,7 +114,10 @@ class TerrainOperator:
         risk = []
         for y in lanes:
             diff = self._profile(terrain, y + lw) - self._profile(terrain, y - lw)
-            risk.append(float(np.sum(diff**2)) + 1e-3 * abs(y))
+            r = float(np.sum(diff**2)) + 1e-3 * abs(y)
+            if s.lane_height_weight > 0.0:
+                r += s.lane_height_weight * float(np.sum(self._profile(terrain, y) ** 2))
+            risk.append(r)
         return float(lanes[int(np.argmin(risk))])
 
     def _dilate(self, z: np.ndarray) -> np.ndarray:
@@ -111,6 +134,22 @@ class TerrainOperator:
     def path_height(self, x: float) -> float:
         return float(np.interp(x, self.x, self.path))
 
+    def lane_y(self, x: float) -> float:
+        """The horizontal target at ``x``: the lane plus the weave."""
+        s = self.settings
+        if s.weave_amplitude <= 0.0:
+            return self.lane
+        return self.lane + s.weave_amplitude * math.sin(2.0 * math.pi * x / s.weave_wavelength)
+
+    def speed(self, stability: Stability | None) -> float:
+        """Head speed: ``speed`` scaled by the force angle (module doc)."""
+        s = self.settings
+        if s.slow_force_angle <= 0.0 or stability is None:
+            return s.speed
+        fa = stability.force_angle
+        frac = 0.0 if not math.isfinite(fa) else fa / s.slow_force_angle
+        return s.speed * min(1.0, max(s.min_speed_fraction, frac))
+
     def command(
         self, head: np.ndarray, head_rotation: np.ndarray, stability: Stability | None = None
     ) -> HeadCommand:
@@ -126,10 +165,16 @@ class TerrainOperator:
         dz = self.path_height(head[0] + L) - head[2]
         a_v = math.atan2(dz, L) - pitch
         kp = -2.0 * math.sin(a_v) / math.hypot(L, dz)
-        a_h = math.atan2(self.lane - head[1], L) - yaw
+        y_t = self.lane_y(head[0] + L)
+        a_h = math.atan2(y_t - head[1], L) - yaw
         ky = 2.0 * math.sin(a_h) / L
+        theta = 0.0
+        if s.roll_compensation > 0.0:
+            phi = math.atan2(head_rotation[2, 1], head_rotation[2, 2])
+            theta = -s.roll_compensation * phi
         return HeadCommand(
-            s.speed,
+            self.speed(stability),
             float(np.clip(ky, -self._ky_max, self._ky_max)),
             float(np.clip(kp, -self._kp_max, self._kp_max)),
+            theta,
         )

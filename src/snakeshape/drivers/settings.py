@@ -14,6 +14,9 @@ from snakeshape.drivers.operator import OperatorSettings
 from snakeshape.errors import SnakeshapeError, require_positive
 
 METHODS = ("shape-shift", "paper", "auto")
+FIELD_RIGHTING = RightingSettings(attempts=6, timeout=60.0)
+"""Righting on a field: more attempts than on flat ground (lying across prisms, an
+attempt can end still rolled)."""
 
 
 @dataclass(frozen=True)
@@ -24,8 +27,8 @@ class AutonomySettings:
         self_righting: run :class:`~snakeshape.autonomy.righting.RightingMotion` when
             tipped (every method), then resume; False ends the run tipped over.
         max_rightings: righting motions per run.
-        tip_hold: the body-wide roll (or the head's) must stay beyond ``rule.max_roll``
-            this long [s] to count as tipped over.
+        tip_hold: the body-wide roll must stay beyond ``rule.max_roll`` this long [s]
+            to count as tipped over.
         goal_x: x the tail must pass [m]; None: the terrain's far edge plus ``clear_margin``.
         wheel_contact_tolerance: a wheel counts as in contact when its lowest point
             (FK from the joint angles, head IMU and head position) is less than this
@@ -48,7 +51,7 @@ class AutonomySettings:
     rule: StuckRule = field(default_factory=StuckRule)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     operator: OperatorSettings = field(default_factory=OperatorSettings)
-    righting: RightingSettings = field(default_factory=RightingSettings)
+    righting: RightingSettings = field(default_factory=lambda: FIELD_RIGHTING)
 
     def __post_init__(self) -> None:
         check_method(self.method)
