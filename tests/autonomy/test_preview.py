@@ -200,6 +200,13 @@ def test_support_flag_on_a_plan_that_tips(robot):
     assert not tips.metrics()["ok"]
     m = support_margins(robot, part, tips.psi, chk, 0.05)
     assert np.all(m == -np.inf)  # no contact left under the arch
+    # the arch stands on its end wheels 3 and 7 where they can reach the ground
+    reach = np.zeros((n + 1, 2), bool)
+    reach[[3, 7]] = True
+    stands = preview(
+        robot, np.zeros(17), part, ls, support=SupportCheck(balanced, links, end_reach=reach)
+    )
+    assert not stands.flags["com_outside_support"]
     on_all = SupportCheck(np.ones((n + 1, 2), bool), links)
     ok = preview(robot, np.zeros(17), part, ls, support=on_all)
     assert not ok.flags["com_outside_support"]

@@ -160,19 +160,6 @@ def test_without_self_righting_a_tip_over_ends_the_run():
     assert x["righting_time_s"] is None
 
 
-def _runner_passes_head_roll() -> bool:
-    import inspect
-
-    from snakeshape.experiments import runner
-
-    return "head_roll" in inspect.getsource(runner.make_twin)
-
-
-@pytest.mark.xfail(
-    not _runner_passes_head_roll(),
-    strict=True,
-    reason="experiments.runner.make_twin does not pass sc.head_roll yet",
-)
 @pytest.mark.parametrize("name", ["tipped-side", "tipped-back"])
 def test_run_tipped_cli_ends_upright(tmp_path, name):
     assert main(["run", name, "--no-video", "--quiet", "--out", str(tmp_path)]) == 0

@@ -53,6 +53,7 @@ class PlannerSettings:
     world_up: bool = False  # lift along the world's up (head IMU) instead of Σ_base z
     support_check: bool = True  # flag plans whose preview leaves the CoM off the support
     min_support_margin: float = 0.0  # [m] the flag's threshold
+    end_wheel_reach: float = 0.08  # [m] an end wheel this close above ground supports the arch
     base: LocalSettings = field(default_factory=LocalSettings)
 
     def __post_init__(self) -> None:

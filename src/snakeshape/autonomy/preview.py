@@ -10,7 +10,9 @@ Beyond the paper: given the contacts at the start (:class:`SupportCheck`), the
 preview also checks static stability along the way (flag ``com_outside_support``):
 the body placed by the head IMU's orientation (the leading part is held in local
 mode), the contacts those of the start minus the ones the arch lifts (the wheels
-strictly inside the deforming part and the undersides of its links), and the
+strictly inside the deforming part and the undersides of its links) plus the
+part's two end wheels where they can reach the ground (``SupportCheck.end_reach``:
+the arch stands on them, pressing them down), and the
 centre of mass's margin to their support polygon
 (:func:`~snakeshape.autonomy.stability.static_stability`) sampled every
 ``SupportCheck.every`` seconds.
@@ -40,6 +42,8 @@ class SupportCheck:
         wheel_contact: bool (n+1, 2) (pair 0 = the head's dummy pair), at the start.
         link_contact: bool (2n,) link undersides in contact at the start.
         head_quat: head IMU orientation (w, x, y, z); None: level.
+        end_reach: bool (n+1, 2): wheels close enough above the terrain to be pressed
+            onto it (the part's end wheels count as contacts where True); None: none.
         min_margin: the flag is raised when the margin falls below this [m].
         every: sampling interval of the check [s].
     """
@@ -47,6 +51,7 @@ class SupportCheck:
     wheel_contact: Any
     link_contact: Any
     head_quat: Any = None
+    end_reach: Any = None
     min_margin: float = 0.0
     every: float = 0.5
 
@@ -62,6 +67,10 @@ def support_margins(
     a, b = part.front_wheel, part.rear_wheel
     wc[a + 1 : b] = False  # the arch lifts the wheels inside the part
     lc[2 * a : 2 * b] = False  # and the undersides of links 2a+1 .. 2b
+    if check.end_reach is not None:  # it stands on its end wheels where they reach ground
+        reach = np.asarray(check.end_reach, dtype=bool)
+        wc[a] |= reach[a]
+        wc[b] |= reach[b]
     stride = max(1, int(round(check.every / dt)))
     ks = list(range(0, len(psi), stride))
     if ks[-1] != len(psi) - 1:

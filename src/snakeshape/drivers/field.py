@@ -437,7 +437,13 @@ class FieldSupervisor:
             wheel[int(w[1:-1]), "lr".index(w[-1])] = True
         link = np.zeros(self.robot.n_links, dtype=bool)
         link[[k - 1 for k in r.links]] = True
-        return SupportCheck(wheel, link, np.array(reading.imu_quat, dtype=float))
+        assert reading.head_position is not None  # checked by _observe
+        psi = np.clip(reading.joint_angles, -self.robot.joint_limits, self.robot.joint_limits)
+        pose = body_pose(self.robot, psi, reading.imu_quat, reading.head_position)
+        low = wheel_ground_points(self.robot, pose)
+        drop = low[..., 2] - self.terrain.heights(low[..., 0], low[..., 1])
+        reach = drop < self.settings.planner.end_wheel_reach
+        return SupportCheck(wheel, link, np.array(reading.imu_quat, dtype=float), reach)
 
     def choose_plan(
         self,
