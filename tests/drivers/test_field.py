@@ -216,5 +216,7 @@ def test_operator_weave_speed_and_roll_compensation():
     R = np.array([[1, 0, 0], [0, math.cos(phi), -math.sin(phi)], [0, math.sin(phi), math.cos(phi)]])
     cmd = op.command(np.array([0.0, 0.0, 0.06]), R, flat)
     assert cmd.roll == pytest.approx(-0.5 * phi) and cmd.v_c == s.speed
-    plain = TerrainOperator(ROBOT, Terrain()).command(np.array([0.0, 0.0, 0.06]), R)
-    assert plain.roll == 0.0
+    off = OperatorSettings(roll_compensation=0.0)
+    plain = TerrainOperator(ROBOT, Terrain(), off).command(np.array([0.0, 0.0, 0.06]), R)
+    assert plain.roll == 0.0 and plain.v_c == off.speed
+    assert OperatorSettings().roll_compensation == 0.5  # the field default

@@ -62,7 +62,7 @@ class OperatorSettings:
     lane_range: float = 0.12  # 0.18 reached the field's side edges (docs/stepfield.md)
     weave_amplitude: float = 0.0  # [m] lateral weave about the lane (0: straight)
     weave_wavelength: float = 0.6  # [m]
-    slow_force_angle: float = 0.35  # [rad] full speed above this force angle (0: constant)
+    slow_force_angle: float = 0.0  # [rad] full speed above this force angle (0: constant)
     min_speed_fraction: float = 0.5
     roll_compensation: float = 0.5  # gain g of θ = -g φ_head (Eq. 2); 0: off
     lane_height_weight: float = 0.0  # weight of the lane's heights in its risk
