@@ -283,6 +283,11 @@ def summarize(
             "stuck_events": int(sum(r.get("stuck_events", 0) for r in rs)),
             "recoveries": int(sum(r.get("recoveries", 0) for r in rs)),
             "recovered_then_crossed": sum(1 for r in crossed if r.get("recoveries", 0) > 0),
+            # tip-overs (field runs report them; others count 0): trials that tipped at
+            # least once, that righted themselves, and that ended lying tipped
+            "tipped": sum(1 for r in rs if (r.get("tipovers") or 0) > 0),
+            "righted": sum(1 for r in rs if r.get("righted")),
+            "ended_tipped": sum(1 for r in rs if r.get("ended_tipped")),
             "mean_time_to_cross_s": float(np.mean([r["time_s"] for r in crossed]))
             if crossed else None,
             "failures": dict(sorted(causes.items(), key=lambda kv: -kv[1])),

@@ -73,15 +73,17 @@ def summary_table(summary: Mapping[str, Any]) -> str:
         f"Study: {summary['scenario']}, {summary['trials']} fields, seeds "
         f"{first}..{first + summary['trials'] - 1}",
         "",
-        "| method | crossed (rate; 95 % CI) | stuck events | recoveries "
-        "| recovered → crossed | failures by cause |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| method | crossed (rate; 95 % CI) | tipped over / righted / ended tipped "
+        "| stuck events | recoveries | recovered → crossed | failures by cause |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for m, r in summary["per_method"].items():
         f = ", ".join(f"{k}: {v}" for k, v in r["failures"].items()) or "–"
+        rate = rate_cell(r["crossed"], r["trials"], r["success_rate_ci95"])
+        tips = f"{r.get('tipped', 0)} / {r.get('righted', 0)} / {r.get('ended_tipped', 0)}"
         lines.append(
-            f"| {METHOD_NAMES.get(m, m)} | {rate_cell(r['crossed'], r['trials'], r['success_rate_ci95'])} | "  # noqa: E501
-            f"{r['stuck_events']} | {r['recoveries']} | {r['recovered_then_crossed']} | {f} |"
+            f"| {METHOD_NAMES.get(m, m)} | {rate} | {tips} | {r['stuck_events']} | "
+            f"{r['recoveries']} | {r['recovered_then_crossed']} | {f} |"
         )
     comps = summary.get("comparisons") or {}
     if comps:
