@@ -157,3 +157,23 @@ def test_twin_rights_itself(roll):
     assert mot.elapsed < 12.0
     R = twin.data.xmat[twin.link_body_ids].reshape(-1, 3, 3)
     assert np.all(R[:, 2, 2] > math.cos(mot.settings.upright_tolerance))  # every link upright
+
+
+def test_a_second_attempt_is_aimed_at_the_roll_measured_then():
+    """The first attempt leaves the body on its back (π) instead of its side: the next
+    bend is aimed at θ = -π (not at the last θ = 0), rolls it, and it is righted."""
+    mot = RightingMotion(ROBOT, np.zeros(ROBOT.n_joints), dt=DT)
+    psi, roll = np.zeros(ROBOT.n_joints), math.pi / 2
+    thetas = []
+    for k in range(1200):
+        cmd = mot.step(_reading(psi, roll, k))
+        if cmd.done:
+            break
+        psi = cmd.joint_targets
+        if mot.attempt == 1:
+            roll = math.pi  # the first roll went the wrong way: on its back
+        elif mot.phase is Phase.ROLL:
+            roll = -mot._theta
+            thetas.append(mot._theta)
+    assert mot.righted and mot.attempt == 2
+    assert thetas[0] == pytest.approx(-math.pi, abs=0.05)  # aimed at the measured roll

@@ -155,6 +155,11 @@ class RightingMotion:
         r = body_roll(pose)
         return r if math.isnan(self.roll) else _unwrap(r, self.roll)
 
+    def _aim(self) -> None:
+        """Bend direction θ = -φ for the roll measured now, and the time allowed to roll."""
+        self._theta = -self.roll
+        self._roll_budget = abs(self._theta) / self.settings.roll_rate + 5.0
+
     def _enter(self, phase: Phase) -> None:
         self.phase = phase
         self._k_phase = 0
@@ -177,8 +182,7 @@ class RightingMotion:
         kappa = 0.0
         if self.phase is Phase.BEND:
             if self._k_phase == 0:
-                self._theta = -self.roll
-                self._roll_budget = abs(self._theta) / s.roll_rate + 5.0
+                self._aim()
             kappa = s.curvature * min(1.0, t_phase / s.bend_time)
             if t_phase >= s.bend_time:
                 self._enter(Phase.ROLL)
@@ -204,9 +208,11 @@ class RightingMotion:
             elif not upright and t_phase >= s.settle_time:
                 if self.attempt >= s.attempts:
                     self._enter(Phase.DONE)
-                else:  # still rolled: bend again from here
+                else:  # still rolled: bend again, aimed at the roll measured now
                     self.attempt += 1
                     self._enter(Phase.BEND)
+                    self._aim()
+                    self._k_phase = -1  # counted up to 0 at the end of this step
         target = np.clip(arc_joint_angles(self.robot, kappa, self._theta), -self._lim, self._lim)
         dmax = self.robot.joint_speed_limit * self.dt
         self.q = np.clip(self.q + np.clip(target - self.q, -dmax, dmax), -self._lim, self._lim)
