@@ -46,11 +46,11 @@ def test_shape_shift_crosses_an_easy_field():
 
 
 def test_tips_on_the_field_rights_itself_and_crosses():
-    """Seed 4 under shape shift: the body leans off its few wheels on the tall prisms and
+    """Seed 26 (auto): the body rides on two wheels high on the prisms, leans off them and
     tips over (body-wide roll beyond 60° for 0.5 s); the supervisor records the evidence,
     rights the robot where it lies and drives on across the field."""
-    sc = field_scenario(load_scenario("step-field"), 4)
-    m = run_scenario(sc, video=False, method="shape-shift").metrics
+    sc = field_scenario(load_scenario("step-field"), 26)
+    m = run_scenario(sc, video=False, method="auto").metrics
     kinds = [e.kind for e in m.events]
     assert kinds[:3] == [EventKind.TIPPED, EventKind.RIGHTING, EventKind.RIGHTED]
     assert m.outcome == Outcome.CROSSED and m.max_joint_ratio <= 1.0
