@@ -10,6 +10,7 @@ from snakeshape.config.reader import keys_doc
 
 def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
     from snakeshape.autonomy.planner import PlannerSettings
+    from snakeshape.autonomy.righting import RightingSettings
     from snakeshape.autonomy.stuck import StuckRule
     from snakeshape.config import specs
     from snakeshape.control.local_control import LocalSettings
@@ -43,6 +44,7 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
         ("`[autonomy.rule]`", StuckRule),
         ("`[autonomy.planner]`", PlannerSettings),
         ("`[autonomy.operator]`", OperatorSettings),
+        ("`[autonomy.righting]`", RightingSettings),
     ]
 
 
