@@ -36,6 +36,7 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
         ('`[terrain]` kind = "belly-box"', terrain.belly_box),
         ('`[terrain]` kind = "step"', terrain.single_step),
         ('`[terrain]` kind = "step-field"', terrain.random_step_field),
+        ('`[terrain]` kind = "valley-field"', terrain.random_valley_field),
         ('`[terrain]` kind = "belly-random"', terrain.random_belly_obstacles),
         ("`[start]`", sc.StartTable),
         ("`[[phases]]`", sc.Phase),
