@@ -42,7 +42,7 @@ def _follow(start_roll: float, follows: bool = True, steps: int = 800):
         if follows:  # the joints reach their targets and the body rolls under the arc
             psi = cmd.joint_targets
             if mot.phase is Phase.ROLL:
-                roll = -mot._theta
+                roll = -mot.theta
     return mot, steps
 
 
@@ -102,7 +102,7 @@ def test_a_body_that_does_not_roll_is_given_up():
     mot, _ = _follow(math.pi / 2, follows=False, steps=4000)
     assert mot.done and not mot.righted
     assert mot.attempt == mot.settings.attempts and mot.elapsed < mot.settings.timeout
-    assert abs(mot._theta + math.pi / 2) <= mot.settings.max_lead + 1e-9  # θ waited
+    assert abs(mot.theta + math.pi / 2) <= mot.settings.max_lead + 1e-9  # θ waited
 
 
 @pytest.mark.parametrize(
@@ -127,13 +127,10 @@ def test_bad_start_raises():
 
 # ------------------------------------------------------------------ the twin
 def _twin_lying(roll: float):
-    """The twin started with the head link rolled about x (set on the free joint: the
-    model builder has no start roll)."""
+    """The twin started with the head link rolled about its x axis by ``roll``."""
     from snakeshape.sim.twin import MujocoRobot
 
-    twin = MujocoRobot(ROBOT, head_position=(0.0, 0.0, 0.08))
-    twin.data.qpos[3:7] = _quat_x(roll)
-    twin._mj.mj_forward(twin.model, twin.data)
+    twin = MujocoRobot(ROBOT, head_position=(0.0, 0.0, 0.08), head_roll=roll)
     twin.settle(1.0)
     return twin
 
@@ -173,7 +170,7 @@ def test_a_second_attempt_is_aimed_at_the_roll_measured_then():
         if mot.attempt == 1:
             roll = math.pi  # the first roll went the wrong way: on its back
         elif mot.phase is Phase.ROLL:
-            roll = -mot._theta
-            thetas.append(mot._theta)
+            roll = -mot.theta
+            thetas.append(mot.theta)
     assert mot.righted and mot.attempt == 2
     assert thetas[0] == pytest.approx(-math.pi, abs=0.05)  # aimed at the measured roll

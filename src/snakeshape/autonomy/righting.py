@@ -149,6 +149,11 @@ class RightingMotion:
     def done(self) -> bool:
         return self.phase is Phase.DONE
 
+    @property
+    def theta(self) -> float:
+        """The rolling angle θ of Eq. 2 the motion commands now [rad]."""
+        return self._theta
+
     def measure_roll(self, reading: Reading) -> float:
         """Body roll from FK of the joint angles and the head IMU, unwrapped [rad]."""
         pose = body_pose(self.robot, reading.joint_angles, reading.imu_quat)
