@@ -40,4 +40,3 @@ def require_positive(name: str, value: float) -> float:
     if not math.isfinite(v) or v <= 0.0:
         raise SnakeshapeError(f"{name} must be a finite number > 0, got {value!r}")
     return v
-

@@ -295,4 +295,3 @@ def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
 def load_preview_spec(path: str | Path) -> PreviewSpec:
     """Read a preview spec TOML file."""
     return load_spec(path, preview_spec_from_dict)
-
