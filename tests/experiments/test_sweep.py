@@ -117,8 +117,10 @@ def test_sweep_on_ray_and_processes_gives_the_same_trials_and_resumes(tmp_path, 
     assert {r.split(",")[0] for r in rows[1:]} == {"tune", "test"}
     md = (out / "summary.md").read_text()
     assert "Tune seeds" in md and "Test seeds (held out)" in md and "95 % CI" in md
-    for f in ("summary.json", "sweep.png", "sweep.json", "trials.parquet"):
+    for f in ("summary.json", "sweep.png", "sweep.json", "trials.csv"):
         assert (out / f).exists()
+    # Parquet is written where pandas and pyarrow are installed (an optional extra)
+    assert (out / "trials.parquet").exists() == _have("pandas", "pyarrow")
     # resume: nothing reruns; a changed grid is refused
     stamps = {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*.json")}
     assert run_sweep(sw, out, "process", 1, progress=False)["test"] == s["test"]
@@ -155,3 +157,9 @@ def test_example_sweep_file_loads():
     for p in sorted((root / "examples" / "sweeps").glob("*.toml")):
         sw = load_sweep(p)
         assert len(sw.variants) >= 2 and not set(sw.tune) & set(sw.test)
+
+
+def _have(*modules: str) -> bool:
+    import importlib.util
+
+    return all(importlib.util.find_spec(m) is not None for m in modules)
