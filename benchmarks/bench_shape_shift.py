@@ -17,13 +17,19 @@ from snakeshape.kinematics.robot import preset_robot
 
 robot = preset_robot("t2-snake-3.1")
 dt, v = 0.05, 0.05
-ss = ShapeShift(robot, dt=dt)
+ss = ShapeShift(robot, dt=dt, backend="auto")  # compiled when numba is installed
+ss_np = ShapeShift(robot, dt=dt, backend="numpy")
 k = [0]
 
 
 def snakeshape_step():
     k[0] += 1
     ss.step(v, 1.5 * math.sin(0.05 * k[0]), 0.8 * math.cos(0.03 * k[0]))
+
+
+def snakeshape_numpy_step():
+    k[0] += 1
+    ss_np.step(v, 1.5 * math.sin(0.05 * k[0]), 0.8 * math.cos(0.03 * k[0]))
 
 
 class PlainGrid:
@@ -67,7 +73,9 @@ def plain_step():
 
 
 if __name__ == "__main__":
-    res = per_call_us(
-        {"plain grid baseline": plain_step, "snakeshape ShapeShift.step": snakeshape_step}
-    )
+    res = per_call_us({
+        "plain grid baseline": plain_step,
+        f"snakeshape ShapeShift.step ({ss.backend})": snakeshape_step,
+        "snakeshape ShapeShift.step (numpy)": snakeshape_numpy_step,
+    })  # fmt: skip
     report("shape shift step, T² Snake-3.1 (17 joints, 18 wheels)", res, "plain grid baseline")

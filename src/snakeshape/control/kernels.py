@@ -566,3 +566,67 @@ def wheel_speeds(q, dq, first_wheel, n_wheels, link_length, wheel_offset, wheel_
             for i in range(3):
                 r[i] += link_length * B[i, 0]
     return out
+
+
+@njit(cache=True)
+def shape_shift_command(offsets, s_head, e, fy, fp, ky, kp, lo, hi, My, Mp, lim, v_c,
+                        inv_rw, lw_over_rw):  # fmt: skip
+    """One shape shift command (:meth:`snakeshape.control.shape_shift.ShapeShift.current`).
+
+    The running integrals at ``s_head + offsets`` on the piecewise-constant track
+    (cells ``lo..hi-1``, edges ``e``, integrals ``fy``/``fp`` at the edges, linear
+    beyond both ends), mapped by ``My``/``Mp`` to [ψ_raw (Eq. 3), window-mean κ_y at
+    the wheels, mean κ_p over the wheels' links]; returns the saturated angles, the
+    motor speeds (Eq. 5 and the link pitch rate) and the mask of saturated joints.
+    """
+    q = offsets.shape[0]
+    Fy = np.empty(q)
+    Fp = np.empty(q)
+    for i in range(q):
+        s = s_head + offsets[i]
+        if s <= e[lo]:
+            c = lo
+        elif s >= e[hi]:
+            c = hi - 1
+        else:  # the cell c with e[c] <= s < e[c + 1]
+            a, b = lo, hi
+            while b - a > 1:
+                mid = (a + b) // 2
+                if e[mid] <= s:
+                    a = mid
+                else:
+                    b = mid
+            c = a
+        if s >= e[hi]:
+            d = s - e[hi]
+            Fy[i] = fy[hi] + ky[c] * d
+            Fp[i] = fp[hi] + kp[c] * d
+        else:
+            d = s - e[c]
+            Fy[i] = fy[c] + ky[c] * d
+            Fp[i] = fp[c] + kp[c] * d
+    m = My.shape[0]
+    z = np.zeros(m)
+    for r in range(m):  # My Fy + Mp Fp, by hand (numba's @ would need SciPy's BLAS)
+        acc = 0.0
+        for i in range(q):
+            acc += My[r, i] * Fy[i] + Mp[r, i] * Fp[i]
+        z[r] = acc
+    nj = lim.shape[0]
+    nw = (z.shape[0] - nj) // 2
+    psi = np.empty(nj)
+    over = np.zeros(nj, dtype=np.bool_)
+    for j in range(nj):
+        v = z[j]
+        if v > lim[j]:
+            v, over[j] = lim[j], True
+        elif v < -lim[j]:
+            v, over[j] = -lim[j], True
+        psi[j] = v
+    speeds = np.empty((nw, 2))
+    for w in range(nw):
+        base = v_c * inv_rw - v_c * z[nj + nw + w]
+        side = lw_over_rw * v_c * z[nj + w]
+        speeds[w, 0] = base - side
+        speeds[w, 1] = base + side
+    return psi, speeds, over

@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from snakeshape.control import kernels
 from snakeshape.errors import SnakeshapeError, require_finite, require_positive
 from snakeshape.kinematics.curve import CurvatureSource
 from snakeshape.kinematics.robot import RobotParams
@@ -129,6 +130,8 @@ class ShapeShift:
         track: the curve under the body; defaults to a straight line.
         s_head: the head's arc length on ``track``; defaults to its end.
         dt: control period [s].
+        backend: "numpy" (default), "numba" or "auto" (numba when installed): the
+            compiled step is 2.3× faster (``benchmarks/bench_shape_shift.py``).
     """
 
     def __init__(
@@ -137,7 +140,17 @@ class ShapeShift:
         track: CurvatureTrack | None = None,
         s_head: float | None = None,
         dt: float = 0.05,
+        backend: str = "numpy",
     ):
+        if backend not in ("auto", "numpy", "numba"):
+            raise SnakeshapeError(f"backend must be auto, numpy or numba, got {backend!r}")
+        if backend == "numba" and not kernels.AVAILABLE:
+            raise SnakeshapeError("backend 'numba' needs numba: pip install 'snakeshape[fast]'")
+        # "numba": the compiled step (kernels.shape_shift_command; the same command to
+        # ~1e-15); "auto": numba when installed. The default stays numpy so that runs
+        # reproduce the published study results bit for bit (chaotic step fields turn
+        # 1e-15 into different trajectories).
+        self.backend = "numba" if backend != "numpy" and kernels.AVAILABLE else "numpy"
         self.robot = robot
         self.dt = require_positive("dt", dt)
         span = (robot.n_links + 1) * robot.link_length
@@ -194,6 +207,13 @@ class ShapeShift:
         ``v_c ×`` mean κ_p over the wheel's link. The window edges are evaluated in
         one interpolation pass; the returned arrays are fresh (not reused).
         """
+        if self.backend == "numba":
+            e, fy_e, fp_e, ky_c, kp_c, lo, hi = self.track.buffers()
+            psi, speeds, over = kernels.shape_shift_command(
+                self._offsets, self.s_head, e, fy_e, fp_e, ky_c, kp_c, lo, hi, self._My,
+                self._Mp, self._lim, float(v_c), self._inv_rw, self._lw_over_rw,
+            )  # fmt: skip
+            return ShapeShiftCommand(psi, speeds, over, self.s_head)
         np.add(self._offsets, self.s_head, out=self._query)
         fy, fp = self.track.cumulative(self._query)
         # [ψ_raw (Eq. 3), window-mean κ_y at wheels, mean κ_p over wheel links] at once

@@ -110,6 +110,13 @@ class CurvatureTrack:
         i = np.clip(np.searchsorted(e, s, side="left") - 1, 0, self._hi - self._lo - 1)
         return self._ky[self._lo + i], self._kp[self._lo + i]
 
+    def buffers(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, int]:
+        """The store as it is: edges, integrals ∫κ_y and ∫κ_p at the edges, cell curvatures
+        κ_y and κ_p, and the live range (cells ``lo..hi-1``). Views: read only."""
+        return self._e, self._fy, self._fp, self._ky, self._kp, self._lo, self._hi
+
     def cumulative(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Running integrals ``F(s)`` (relative to an arbitrary origin), extrapolated linearly.
 
