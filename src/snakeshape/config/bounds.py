@@ -114,6 +114,7 @@ BOUNDS: dict[str, Bound] = {
     "SimParams.head_wheel_friction": _b(1e-4, 10.0),
     "SimParams.floor_friction": _b(1e-4, 10.0),
     "SimParams.impratio": _b(1.0, 100.0),
+    "SimParams.robot_condim": _b(3, 6),
     # curve spec
     "CurveFile.roll": ANGLE,
     "CurveFile.s_head": POSITION,

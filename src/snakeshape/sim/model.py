@@ -45,6 +45,10 @@ class SimParams:
         wheel_friction, belly_friction, head_wheel_friction: sliding friction.
         floor_friction: terrain friction (the robot's geoms take priority).
         impratio: elliptic-cone impedance ratio (10: no creeping under friction).
+        robot_condim: contact dimensionality of the robot's geoms: 3 (point contacts
+            with sliding friction, the model the twin's parameters were measured with),
+            4 (+ torsional) or 6 (+ torsional and rolling friction: a patch contact);
+            see docs/stepfield.md for the comparison on the step field.
     """
 
     timestep: float = 0.005
@@ -67,10 +71,15 @@ class SimParams:
     head_wheel_friction: float = 0.05
     floor_friction: float = 1.0
     impratio: float = 10.0
+    robot_condim: int = 3
 
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "robot_condim":
+                if isinstance(v, bool) or v not in (3, 4, 6):
+                    raise ConfigError(f"sim.robot_condim must be 3, 4 or 6, got {v!r}")
+                continue
             if f.name in ("joint_damping", "joint_armature"):
                 if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
                     raise ConfigError(f"sim.{f.name} must be ≥ 0, got {v!r}")
@@ -228,7 +237,8 @@ def build_mjcf(
 <size memory="64M"/>
 <visual><global offwidth="1280" offheight="960"/><quality shadowsize="2048"/></visual>
 <default>
- <default class="robot"><geom contype="1" conaffinity="2" priority="1" condim="3"/></default>
+ <default class="robot"><geom contype="1" conaffinity="2" priority="1"
+   condim="{sim.robot_condim}"/></default>
  <default class="terrain"><geom contype="2" conaffinity="1" condim="3"
    friction="{_f(sim.floor_friction)} 0.005 0.0001"/></default>
 </default>
