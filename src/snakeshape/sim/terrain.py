@@ -78,6 +78,19 @@ def belly_box(x: float = 0.0, length: float = 0.06, width: float = 0.30,
     return Terrain((Box(x, 0.0, length, width, height, "obstacle"),), "belly-box")
 
 
+def _prisms(levels: np.ndarray, x0: float, cell: float, unit: float) -> tuple[Box, ...]:
+    """Square prisms of side ``cell`` from a (rows, cols) grid of height levels (× ``unit``):
+    rows along x from ``x0``, columns centred on y = 0; level 0 is the floor (no box)."""
+    rows, cols = levels.shape
+    y0 = -(cols - 1) / 2 * cell
+    return tuple(
+        Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell, levels[i, j] * unit, f"p{i}_{j}")
+        for i in range(rows)
+        for j in range(cols)
+        if levels[i, j] > 0
+    )
+
+
 def random_step_field(
     seed: int,
     x0: float = 0.3,
@@ -109,14 +122,7 @@ def random_step_field(
             lo = max(0, max(nbr) - max_jump)
             hi = min(max_level, min(nbr) + max_jump)
             h[i, j] = rng.integers(lo, hi + 1) if hi >= lo else lo
-    boxes = []
-    y0 = -(cols - 1) / 2 * cell
-    for i in range(rows):
-        for j in range(cols):
-            if h[i, j] > 0:
-                boxes.append(Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell,
-                                 h[i, j] * step, f"p{i}_{j}"))  # fmt: skip
-    return Terrain(tuple(boxes), f"step-field-{seed}")
+    return Terrain(_prisms(h, x0, cell, step), f"step-field-{seed}")
 
 
 def random_valley_field(
@@ -164,14 +170,7 @@ def random_valley_field(
     h = np.repeat(level[:, None], cols, axis=1)
     posts = rng.random((rows, cols)) < post_probability
     h = np.where(posts, np.clip(h + rng.choice([-1, 1], size=(rows, cols)), 0, max_level), h)
-    boxes = []
-    y0 = -(cols - 1) / 2 * cell
-    for i in range(rows):
-        for j in range(cols):
-            if h[i, j] > 0:
-                boxes.append(Box(x0 + (i + 0.5) * cell, y0 + j * cell, cell, cell,
-                                 h[i, j] * unit, f"p{i}_{j}"))  # fmt: skip
-    return Terrain(tuple(boxes), f"valley-field-{seed}")
+    return Terrain(_prisms(h, x0, cell, unit), f"valley-field-{seed}")
 
 
 def random_belly_obstacles(
