@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike
 
 from snakeshape.errors import SnakeshapeError, require_positive
 from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
+from snakeshape.kinematics.so3 import matrix_from_quat as quat_to_rotation
 
 _UP = np.array([0.0, 0.0, 1.0])
 
@@ -103,24 +104,6 @@ class Stability(NamedTuple):
 
 
 # ------------------------------------------------------------------ geometry
-def quat_to_rotation(quat: ArrayLike) -> np.ndarray:
-    """Rotation matrix of a unit quaternion ``(w, x, y, z)`` (the IMU's orientation)."""
-    q = np.asarray(quat, dtype=float)
-    if q.shape != (4,) or not np.all(np.isfinite(q)):
-        raise SnakeshapeError(f"quaternion must be 4 finite numbers (w, x, y, z), got {q}")
-    nq = float(q @ q)
-    if nq < 1e-12:
-        raise SnakeshapeError("quaternion must not be zero")
-    w, x, y, z = q / math.sqrt(nq)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 def _unit_up(up: ArrayLike) -> np.ndarray:
     u = np.asarray(up, dtype=float)
     if u.shape != (3,) or not np.all(np.isfinite(u)) or float(u @ u) < 1e-12:

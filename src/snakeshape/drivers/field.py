@@ -61,7 +61,7 @@ from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
 from snakeshape.kinematics.reconstruct import reconstruct_track
-from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
+from snakeshape.kinematics.robot import BodyPose, RobotParams
 from snakeshape.kinematics.so3 import matrix_from_quat
 from snakeshape.loop import HOLD, HeadCommand
 from snakeshape.results import Cause, Event, EventKind, Outcome
@@ -133,15 +133,6 @@ def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> 
     if behind:
         return Cause.NEW_STUCK_TRAILING
     return default
-
-
-def tail_estimate(robot: RobotParams, reading: Reading) -> np.ndarray:
-    """World position of the tail point from the head pose and the joint angles."""
-    if reading.head_position is None:
-        raise SnakeshapeError("the field supervisor needs the head's position estimate")
-    psi = np.clip(reading.joint_angles, -robot.joint_limits, robot.joint_limits)
-    pose = forward_kinematics(robot, psi, reading.head_position, matrix_from_quat(reading.imu_quat))
-    return pose.points[-1]
 
 
 class FieldSupervisor:
@@ -245,8 +236,9 @@ class FieldSupervisor:
             return None
         self.travel.update(reading, self._v * self.period)
         self._v = 0.0
-        roll = self._observe(t, reading)
-        if self.state != State.RIGHTING and tail_estimate(self.robot, reading)[0] > self.goal_x:
+        roll, pose = self._observe(t, reading)
+        # the tail estimated as a robot would: FK of the joint angles at the head pose
+        if self.state != State.RIGHTING and pose.points[-1, 0] > self.goal_x:
             self.events.append(Event(t, EventKind.CROSSED))
             self._finish(Outcome.CROSSED, None)
             return None
@@ -277,7 +269,7 @@ class FieldSupervisor:
                 self._on_stuck(k, t, rep, reading, controller)
                 if self.state != State.DRIVE:
                     return self._hold(None if self.state == State.DONE else HOLD)
-        assert reading.head_position is not None  # checked by tail_estimate
+        assert reading.head_position is not None  # checked by _observe
         head = self.operator.command(
             reading.head_position, matrix_from_quat(reading.imu_quat), self.stability
         )
@@ -298,8 +290,9 @@ class FieldSupervisor:
             self.events[-1].kind == EventKind.RESUME
         ) else "shape_shift"  # fmt: skip
 
-    def _observe(self, t: float, reading: Reading) -> float:
-        """Contacts, stability margin and body roll of this reading (into the history)."""
+    def _observe(self, t: float, reading: Reading) -> tuple[float, BodyPose]:
+        """Contacts, stability margin and body roll of this reading (into the history);
+        returns the body roll and the body placed by FK of the head pose."""
         if reading.head_position is None:
             raise SnakeshapeError("the field supervisor needs the head's position estimate")
         s = self.settings
@@ -319,7 +312,7 @@ class FieldSupervisor:
         self.roll_max = max(self.roll_max, abs(roll))
         if self.state == State.DRIVE and math.isfinite(rec.margin):
             self.margin_min = min(self.margin_min, rec.margin)
-        return roll
+        return roll, pose
 
     def _on_tipped(
         self, k: int, t: float, reading: Reading, ctl: SnakeController

@@ -58,10 +58,18 @@ def log_so3(R: np.ndarray) -> np.ndarray:
     return (th / (2.0 * math.sin(th))) * v
 
 
-def matrix_from_quat(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion (w, x, y, z) (normalised first)."""
+def matrix_from_quat(quat) -> np.ndarray:
+    """Rotation matrix of a quaternion (w, x, y, z), normalised first (an IMU's orientation).
+
+    Raises :class:`~snakeshape.errors.SnakeshapeError` for a non-finite or zero quaternion.
+    """
+    from snakeshape.errors import SnakeshapeError
+
     w, x, y, z = (float(v) for v in quat)
-    n = math.sqrt(w * w + x * x + y * y + z * z) or 1.0
+    n2 = w * w + x * x + y * y + z * z
+    if not math.isfinite(n2) or n2 < 1e-12:
+        raise SnakeshapeError(f"quaternion must be 4 finite numbers, not zero, got {quat}")
+    n = math.sqrt(n2)
     w, x, y, z = w / n, x / n, y / n, z / n
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
