@@ -21,7 +21,7 @@ centre of mass's margin to their support polygon
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -195,7 +195,7 @@ def preview(
     require_positive("dt", dt)
     dur = settings.T if duration is None else require_positive("duration", duration)
     steps = max(1, int(round(dur / dt)))
-    sets = LocalSettings(**{**settings.__dict__, "switch_back_after": None})
+    sets = replace(settings, switch_back_after=None)
     ctl = SnakeController.from_joint_angles(robot, q0, dt)
     ctl.start_local(part, sets, force=True)
     psi = np.empty((steps + 1, robot.n_joints))

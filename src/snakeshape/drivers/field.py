@@ -55,7 +55,7 @@ from snakeshape.autonomy.stability import Stability, body_pose, body_roll, wheel
 from snakeshape.autonomy.stuck import StuckDetector, StuckReport
 from snakeshape.autonomy.tipover import TipoverHistory
 from snakeshape.autonomy.travel import HeadTravel
-from snakeshape.control.controller import SnakeController
+from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.drivers.operator import TerrainOperator
 from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
 from snakeshape.errors import SnakeshapeError
@@ -179,7 +179,6 @@ class FieldSupervisor:
         self.righting: RightingMotion | None = None
         self._k_tipped = 0  # consecutive periods beyond the roll threshold
         self._tip_steps = max(1, int(round(settings.tip_hold / period)))
-        self._k_righting = 0
         self.margin_min = math.inf
         self.roll_max = 0.0
 
@@ -329,10 +328,9 @@ class FieldSupervisor:
             cls["righted"] = False
             self._finish(Outcome.FAILED, Cause.TIPPED_OVER)
             return None
-        if ctl.mode.value == "local":
+        if ctl.mode is Mode.LOCAL:
             ctl.resume_shape_shift()
         self.righting = RightingMotion(self.robot, ctl.psi_cmd, s.righting, self.period)
-        self._k_righting = k
         self.state = State.RIGHTING
         self.events.append(Event(t, EventKind.RIGHTING))
         return self._righting_step(k, t, reading, ctl)
@@ -384,11 +382,7 @@ class FieldSupervisor:
         self, k: int, t: float, rep: StuckReport, reading: Reading, ctl: SnakeController
     ) -> None:
         """Handle a detector report: end the run, start a recovery, or keep driving."""
-        s = self.settings
-        if rep.tipped_over:
-            self.events.append(Event(t, EventKind.TIPPED))
-            self._finish(Outcome.FAILED, Cause.TIPPED_OVER)
-            return
+        s = self.settings  # tip-overs never reach here: decide() judges them first
         where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points) or "?"
         self.events.append(Event(t, EventKind.STUCK, where))
         prev = self.episodes[-1] if self.episodes else None

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from snakeshape.control.controller import SnakeController
+from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
@@ -71,7 +71,7 @@ class ScriptedDriver:
         while self.index < len(self.phases) and k >= self._ends[self.index]:
             self.index += 1
         if self.index >= len(self.phases):
-            if controller.mode.value == "local":
+            if controller.mode is Mode.LOCAL:
                 controller.resume_shape_shift()
             return None
         ph = self.phases[self.index]
