@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from snakeshape.errors import SnakeshapeError
+from snakeshape.signals import terminate_as_interrupt
 
 
 def _viser() -> None:
@@ -21,11 +22,12 @@ def _viser() -> None:
 def _serve(app: object, what: str) -> int:
     print(f"snakeshape console: {what} at {app.url}  (Ctrl-C to stop)", flush=True)  # type: ignore[attr-defined]
     try:
-        while True:
-            time.sleep(0.5)
-            session = getattr(app, "session", None)
-            if session is not None and session.done.is_set():
-                break
+        with terminate_as_interrupt():  # SIGTERM ends the session like Ctrl-C (metrics kept)
+            while True:
+                time.sleep(0.5)
+                session = getattr(app, "session", None)
+                if session is not None and session.done.is_set():
+                    break
     except KeyboardInterrupt:
         pass
     return 0
