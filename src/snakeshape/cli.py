@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -145,6 +146,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from snakeshape.hardware.config import load_hardware
 
         hw = load_hardware(args.hardware)  # every check before anything moves
+    if args.allow_remote and not args.live_view:
+        raise SnakeshapeError("--allow-remote applies to --live-view")
+    live: tuple[Any, ...] = ()
+    if args.live_view:
+        from snakeshape.observers.live_view import LiveView
+
+        live = (LiveView(scenario.robot, args.live_host, args.live_port, args.allow_remote),)
+        print(f"live view (Foxglove WebSocket): {live[0].url}", flush=True)
     out = prepare_out(args.out)
     try:
         with terminate_as_interrupt():
@@ -152,6 +161,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 result = run_scenario(
                     scenario, out, video=not args.no_video, progress=not args.quiet,
                     recovery=not args.no_recovery, method=args.method, knowledge=args.knowledge,
+                    extra_observers=live,
                 )  # fmt: skip
             else:
                 from snakeshape.experiments.runner import warm_up
@@ -167,7 +177,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                             scenario, out, video=False, progress=not args.quiet,
                             recovery=not args.no_recovery, method=args.method,
                             knowledge=args.knowledge or ("blind" if scenario.autonomy else None),
-                            robot=bot,
+                            robot=bot, extra_observers=live,
                         )  # fmt: skip
     except (SimulationError, SnakeshapeError, KeyboardInterrupt):
         print(f"snakeshape run: the log so far is in {out}/log.csv, {out}/metrics.json",
@@ -260,6 +270,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="drive Dynamixel servos described by this hardware file (no video)",
     )
     r.add_argument("--port", help="serial port (overrides the hardware file's)")
+    r.add_argument("--live-view", action="store_true",
+                   help="stream the run to Foxglove (the topics of log.mcap)")  # fmt: skip
+    r.add_argument("--live-host", default="127.0.0.1",
+                   help="live view address (default 127.0.0.1)")  # fmt: skip
+    r.add_argument("--live-port", type=int, default=8765, help="live view port (default 8765)")
+    r.add_argument("--allow-remote", action="store_true",
+                   help="allow a non-loopback --live-host: viewers then need the secret token "
+                        "printed in the URL at start")  # fmt: skip
     r.add_argument("--figure-format", default="png",
                    help="comma-separated: png, svg, pdf (png is always written)")  # fmt: skip
     r.set_defaults(func=_cmd_run)

@@ -142,3 +142,49 @@ def test_closed_page_does_not_stop_the_loop(console):
     _wait(lambda: session.status.k > k0 + 20, 10, "periods after the page closed")
     assert session.alive and session.failure is None
     assert session.status.head.v_c == 0.0 or app.driver_id is not None  # deadman when it drove
+
+
+def test_no_share_control_on_the_page(console):
+    import re
+
+    app, _, browser = console
+    page = browser.new_page()
+    page.goto(app.url)
+    page.get_by_role("button", name="Take control").wait_for(timeout=30_000)
+    assert page.get_by_role("button", name=re.compile("share", re.I)).count() == 0
+    assert page.get_by_text(re.compile("share", re.I)).count() == 0
+    page.close()
+
+
+def test_remote_console_needs_the_token(console, tmp_path):
+    """Beyond loopback (127.0.0.2 here, a stand-in address outside the loopback names)
+    the page without the token gets nothing: no controls, no scene; with it, controls."""
+    from snakeshape.console.app import ConsoleApp
+    from snakeshape.console.session import ConsoleSession
+    from snakeshape.experiments.scenario import load_scenario
+
+    _, _, browser = console  # one Playwright per thread: the module's browser
+    session = ConsoleSession(load_scenario("flat"), tmp_path, report=False)
+    app = ConsoleApp(session, "127.0.0.2", 0)
+    try:
+        gate = app.served.gate
+        assert gate is not None and app.url.endswith(f"/?token={gate.token}")
+        assert _listening_addresses(int(app.server.get_port())) <= {"0100007F"}  # viser: loopback
+        bare = browser.new_page()
+        resp = bare.goto(f"http://127.0.0.2:{app.port}/")
+        assert resp is not None and resp.status == 403
+        assert "access token" in bare.content()
+        assert bare.get_by_role("button").count() == 0
+        wrong = bare.goto(f"http://127.0.0.2:{app.port}/?token=guess")
+        assert wrong is not None and wrong.status == 403
+        bare.close()
+        assert app.tabs == {}  # nothing reached the console
+        page = browser.new_page()
+        page.goto(app.url)
+        page.get_by_role("button", name="Take control").wait_for(timeout=30_000)
+        _wait(lambda: len(app.tabs) == 1, 10, "the tab with the token")
+        page.close()
+        assert gate.refused >= 2
+    finally:
+        app.close()
+        session.stop()

@@ -33,7 +33,6 @@ import numpy as np
 
 from snakeshape.console.driver import (
     ConsoleCommand,
-    EStop,
     Pause,
     Release,
     Reset,
@@ -49,8 +48,8 @@ from snakeshape.console.scene import TwinScene, moved_body
 from snakeshape.console.session import ConsoleSession
 from snakeshape.errors import SnakeshapeError
 from snakeshape.loop import HOLD, HeadCommand
+from snakeshape.remote.serve import open_viser
 
-LOOPBACK = ("127.0.0.1", "localhost", "::1")
 SCENE_HZ = 20.0
 PLOT_SECONDS = 30.0
 KNOWLEDGE_TEXT = {
@@ -58,16 +57,6 @@ KNOWLEDGE_TEXT = {
     "oracle": "oracle (exact terrain and pose: an upper bound)",
     "blind": "blind (flat ground assumed, estimated pose)",
 }
-
-
-def check_host(host: str, allow_remote: bool) -> str:
-    """``host`` if it is loopback or ``allow_remote``; else SnakeshapeError."""
-    if host not in LOOPBACK and not allow_remote:
-        raise SnakeshapeError(
-            f"--host {host}: the console binds loopback ({', '.join(LOOPBACK)}) unless "
-            "--allow-remote is given (anyone who can reach the port can drive the robot)"
-        )
-    return host
 
 
 def _initial_part(session: ConsoleSession) -> tuple[int, int, Any]:
@@ -91,22 +80,20 @@ class ConsoleApp:
     """
 
     def __init__(self, session: ConsoleSession, host: str = "127.0.0.1", port: int = 8080):
-        import viser
-
         self.session = session
         sc = session.scenario
         self.robot = sc.robot
         front, rear, base = _initial_part(session)
         self.desk = RecoveryDesk(sc.robot, base, front, rear, session.autonomy.planner)
-        self.server = viser.ViserServer(host=host, port=port, label="snakeshape console",
-                                        verbose=False)  # fmt: skip
-        self.host, self.port = host, int(self.server.get_port())
+        self.server, self.served = open_viser(host, port, "snakeshape console")
+        self.host, self.port = host, self.served.port
         self.rule = session.autonomy.rule
         self.knowledge = session.knowledge
         oracle = self.knowledge == "oracle"  # the oracle knows the boxes; the others do not
         self.scene = TwinScene(self.server.scene, sc.robot, sc.terrain if oracle else None,
                                sc.sim, self.rule.belly_force,
-                               truth_terrain=None if oracle else sc.terrain,
+                               truth_terrain=None if oracle or session.hardware is not None
+                               else sc.terrain,
                                ghost=True)  # fmt: skip
         self.pose_error = math.nan  # ground truth, for the operator only
         hx, hy, _ = sc.head_position
@@ -143,8 +130,8 @@ class ConsoleApp:
 
     @property
     def url(self) -> str:
-        host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}"
+        """The page's address (with the access token behind the gate)."""
+        return self.served.url
 
     # ------------------------------------------------------------------ GUI
     def _build_gui(self) -> None:
@@ -152,7 +139,8 @@ class ConsoleApp:
 
         gui: Any = self.server.gui  # handles typed loosely: viser's value setters confuse mypy
         r = self.robot
-        gui.configure_theme(control_width="large", dark_mode=False, show_logo=False)
+        gui.configure_theme(control_width="large", dark_mode=False, show_logo=False,
+                            show_share_button=False)  # fmt: skip
         self.status_md = gui.add_markdown("starting…")
         self.owner_md = gui.add_markdown("nobody drives")
         self.take = gui.add_button("Take control", color="teal")
@@ -337,7 +325,7 @@ class ConsoleApp:
         with self._lock:
             tab = self.tabs.get(event.client_id)
         who = f"{source}, tab {tab}" if tab is not None else source
-        self.session.send(EStop(who))
+        self.session.e_stop(who)
         self._set_head_widgets(HOLD)
         self.operator.value = "manual"
         text = f"E-STOP ({who}): head stopped (v = 0), joints held; Release to drive again"
@@ -599,3 +587,4 @@ class ConsoleApp:
         self._stop.set()
         self._publisher.join(2.0)
         self.server.stop()
+        self.served.close()

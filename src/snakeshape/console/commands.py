@@ -34,15 +34,17 @@ def _serve(app: object, what: str) -> int:
 
 
 def _cmd_console(args: argparse.Namespace) -> int:
-    from snakeshape.console.app import check_host
     from snakeshape.console.driver import check_speed
+    from snakeshape.remote.serve import LOOPBACK, check_host
 
     host = check_host(args.host, args.allow_remote)
     if not 0 <= args.port <= 65535:
         raise SnakeshapeError(f"--port must be in [0, 65535], got {args.port}")
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"snakeshape console: WARNING: listening on {host}: anyone who can reach port "
-              f"{args.port} can drive the robot", file=sys.stderr)  # fmt: skip
+    if host not in LOOPBACK:
+        print(f"snakeshape console: listening on {host}: only a page opened with the access "
+              "token below can watch or drive (keep the URL secret)", file=sys.stderr)  # fmt: skip
+    if args.serial_port is not None and args.hardware is None:
+        raise SnakeshapeError("--serial-port needs --hardware HW.toml")
     _viser()
     if args.replay is not None:
         from snakeshape.console.replay import ReplayApp
@@ -63,13 +65,22 @@ def _cmd_console(args: argparse.Namespace) -> int:
 
         check_knowledge(args.knowledge)
     scenario = load_scenario(args.scenario or "stuck-initial")
+    hw = None
+    if args.hardware is not None:
+        if args.replay is not None:
+            raise SnakeshapeError("--hardware drives a robot; --replay only shows a log")
+        from snakeshape.hardware.config import load_hardware
+
+        hw = load_hardware(args.hardware)  # every check before anything moves
     out_arg = args.out or Path("console-runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     out = prepare_out(out_arg)
     session = ConsoleSession(scenario, out, speed, args.time_limit, report=not args.no_report,
-                             knowledge=args.knowledge)  # fmt: skip
+                             knowledge=args.knowledge, hardware=hw,
+                             port=args.serial_port)  # fmt: skip
     app = ConsoleApp(session, host, args.port)
     try:
-        _serve(app, f"{scenario.name}, knowledge {session.knowledge} (log in {out})")
+        robot = f"servos on {args.serial_port or hw.port}" if hw is not None else "the twin"
+        _serve(app, f"{scenario.name} on {robot}, knowledge {session.knowledge} (log in {out})")
     finally:
         app.close()
         m = session.stop()
@@ -91,7 +102,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--port", type=int, default=8080, help="port (0: any free port; default 8080)")
     c.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     c.add_argument("--allow-remote", action="store_true",
-                   help="allow a non-loopback --host (anyone reaching it can drive)")  # fmt: skip
+                   help="allow a non-loopback --host: the page then needs a secret token, "
+                        "printed once in the URL at start")  # fmt: skip
     c.add_argument("--speed", type=float, default=1.0, help="pace: × real time (default 1)")
     c.add_argument("--out", help="output folder (default console-runs/SCENARIO-TIME)")
     c.add_argument("--time-limit", type=float, default=1800.0,
@@ -102,4 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(exact terrain and pose: an upper bound) | blind (flat ground assumed); "
                         "default: the scenario's [autonomy] knowledge, else onboard")  # fmt: skip
     c.add_argument("--replay", metavar="DIR", help="replay DIR/log.csv with a time slider")
+    c.add_argument("--hardware", metavar="HW.toml",
+                   help="drive the Dynamixel servos described by this hardware file")  # fmt: skip
+    c.add_argument("--serial-port", help="serial port (overrides the hardware file's)")
     c.set_defaults(func=_cmd_console)

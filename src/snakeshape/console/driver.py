@@ -257,6 +257,8 @@ class ConsoleDriver:
         autonomy: the autonomous operator's settings (default: ``AutonomySettings()``).
         rule: the stuck rule watched in manual mode.
         realtime: pace the loop (False: as fast as it runs, e.g. on hardware or in tests).
+        real_time_robot: the robot keeps its own period (hardware): Pause, Step and
+            the speed are refused (a real robot cannot wait for the page).
         clock: monotonic wall clock [s] (injectable for tests).
         axis_y: the mission's axis (the autonomous operator's lanes lie around it) [m].
     """
@@ -274,6 +276,7 @@ class ConsoleDriver:
         realtime: bool = True,
         clock: Callable[[], float] = time.monotonic,
         axis_y: float = 0.0,
+        real_time_robot: bool = False,
     ):
         if not isinstance(knowledge, KnowledgeSource):
             raise SnakeshapeError(
@@ -290,7 +293,8 @@ class ConsoleDriver:
         self.speed = check_speed(speed)
         self.autonomy = autonomy or AutonomySettings()
         self.rule = rule or self.autonomy.rule
-        self.realtime = realtime
+        self.realtime = realtime and not real_time_robot
+        self.real_time_robot = real_time_robot
         self.clock = clock
         self.detector = StuckDetector(self.rule, self.period)
         self._window = max(2, int(round(self.rule.window / self.period)))
@@ -474,9 +478,15 @@ class ConsoleDriver:
         self.estopped = True
 
     _REFUSED_WHILE_ESTOPPED = (SetHead, Execute, Resume)
+    _REFUSED_IN_REAL_TIME = (Pause, Step, SetSpeed)
 
     def _apply(self, cmd: ConsoleCommand) -> None:
         ctl, t = self._ctl, self._t
+        if self.real_time_robot and isinstance(cmd, self._REFUSED_IN_REAL_TIME):
+            raise SnakeshapeError(
+                "a real robot runs in real time: Pause, Step and the speed are for the "
+                "twin; stop the head or press E-STOP instead"
+            )
         if isinstance(cmd, EStop):
             self._e_stop(cmd.source)
             return

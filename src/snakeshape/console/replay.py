@@ -179,16 +179,15 @@ class ReplayApp:
 
     def __init__(self, folder: Path, host: str = "127.0.0.1", port: int = 8080,
                  scenario: str | None = None):  # fmt: skip
-        import viser
         import viser.uplot as up
 
         from snakeshape.console.scene import TwinScene
+        from snakeshape.remote.serve import open_viser
 
         self.record = rec = RunRecord(folder, scenario)
         sc = rec.scenario
-        self.server = viser.ViserServer(host=host, port=port, label="snakeshape replay",
-                                        verbose=False)  # fmt: skip
-        self.host, self.port = host, int(self.server.get_port())
+        self.server, self.served = open_viser(host, port, "snakeshape replay")
+        self.host, self.port = host, self.served.port
         rule_force = sc.autonomy.rule.belly_force if sc.autonomy is not None else 4.0
         self.scene = TwinScene(self.server.scene, sc.robot, sc.terrain, sc.sim, rule_force,
                                target=False)  # fmt: skip
@@ -196,7 +195,7 @@ class ReplayApp:
         self.server.initial_camera.position = (hx - 0.3, hy - 1.6, 0.8)
         self.server.initial_camera.look_at = (hx - 0.7, hy, 0.05)
         gui: Any = self.server.gui
-        gui.configure_theme(control_width="large", show_logo=False)
+        gui.configure_theme(control_width="large", show_logo=False, show_share_button=False)
         t = rec.t
         self.info = gui.add_markdown(
             f"**Replay** of `{rec.folder}` · scenario {sc.name} · "
@@ -224,7 +223,8 @@ class ReplayApp:
 
     @property
     def url(self) -> str:
-        return f"http://{self.host}:{self.port}"
+        """The page's address (with the access token behind the gate)."""
+        return self.served.url
 
     def _on_slider(self, event: Any) -> None:
         self.show(float(self.slider.value))
@@ -276,3 +276,4 @@ class ReplayApp:
         self._stop.set()
         self._thread.join(2.0)
         self.server.stop()
+        self.served.close()

@@ -35,7 +35,7 @@ import numpy as np
 from snakeshape.console.driver import ConsoleCommand, ConsoleDriver, ConsoleStatus, Quit, Reset
 from snakeshape.control.controller import Command, SnakeController
 from snakeshape.drivers.settings import AutonomySettings, check_knowledge
-from snakeshape.errors import require_positive
+from snakeshape.errors import SnakeshapeError, require_positive
 from snakeshape.experiments.scenario import Scenario
 from snakeshape.interface import GroundTruth, Reading, RobotInterface
 from snakeshape.io import write_json
@@ -191,6 +191,7 @@ def mission(sc: Scenario) -> float:
 def console_metrics(
     sc: Scenario, driver: ConsoleDriver, log: RunLog, twin: Any, *, wall_seconds: float,
     error: str | None, rate_limited: int, error_cause: Cause | None = None,
+    extra: dict[str, Any] | None = None,
 ) -> RunMetrics:  # fmt: skip
     """``metrics.json`` of a console run (kind ``console``): the same fields as a run's.
 
@@ -223,6 +224,7 @@ def console_metrics(
             "actions": [{"t": t, "what": w} for t, w in driver.notes],
             "errors": list(driver.errors),
         },
+        **(extra or {}),
     }
     return RunMetrics(
         scenario=sc.name, kind="console", outcome=outcome, success=outcome in (
@@ -249,7 +251,12 @@ class ConsoleSession:
         knowledge: what the robot knows: ``onboard`` (sensed map, estimated pose),
             ``oracle`` (the twin's exact terrain and pose: an upper bound) or ``blind``
             (flat ground assumed, estimated pose); default: the scenario's
-            ``[autonomy] knowledge``, else ``onboard``.
+            ``[autonomy] knowledge``, else ``onboard`` (``blind`` on hardware).
+        hardware: drive the Dynamixel servos of this hardware description
+            (:class:`~snakeshape.hardware.config.HardwareSpec`) instead of the twin;
+            each run opens the bus (armed, torque on) and closes it (torque off) at
+            its end. The oracle is refused: hardware has no ground truth.
+        port: the serial port (overrides the hardware description's).
     """
 
     def __init__(
@@ -261,10 +268,23 @@ class ConsoleSession:
         realtime: bool = True,
         report: bool = True,
         knowledge: str | None = None,
+        hardware: Any = None,
+        port: str | None = None,
     ):
         from snakeshape.console.driver import check_speed
 
+        if hardware is not None and knowledge is None:
+            knowledge = "blind"  # a real robot without a range sensor in its description
         self.knowledge = knowledge_mode(scenario, knowledge)
+        if hardware is not None and self.knowledge == "oracle":
+            raise SnakeshapeError("--knowledge oracle needs the twin (ground truth), not hardware")
+        if hardware is not None and scenario.robot != hardware.robot:
+            raise SnakeshapeError(
+                f"the scenario's robot ({scenario.robot.name}) is not the hardware file's "
+                f"({hardware.robot.name})"
+            )
+        self.hardware, self.port = hardware, port
+        self.robot: RobotInterface | None = None  # the robot of the run in progress
         self.autonomy = autonomy_settings(scenario, self.knowledge)
         self.goal_x = mission(scenario)
         self.scenario = scenario
@@ -310,6 +330,18 @@ class ConsoleSession:
             self._thread.join(timeout)
         return self.last_metrics
 
+    def e_stop(self, source: str) -> None:
+        """The e-stop from the page: the driver stops the head and holds the joints;
+        a real robot also stops its wheels and holds its joints at the next bus call
+        (:meth:`~snakeshape.hardware.robot.DynamixelRobot.request_e_stop`), which ends
+        the run with torque on. Safe from any thread."""
+        from snakeshape.console.driver import EStop
+
+        self.send(EStop(source))
+        request = getattr(self.robot, "request_e_stop", None)
+        if callable(request):
+            request(f"console: {source}")
+
     # ------------------------------------------------------------ the thread
     def _main(self) -> None:
         try:
@@ -343,17 +375,38 @@ class ConsoleSession:
             if p.is_file():
                 shutil.move(str(p), dest / p.name)
 
+    def _open_robot(self) -> Any:
+        """The run's robot: a fresh twin, or the servos opened (armed) for the scenario."""
+        from snakeshape.experiments.runner import make_twin, warm_up
+
+        if self.hardware is None:
+            return make_twin(self.scenario, self.knowledge)
+        from snakeshape.hardware.robot import open_for_scenario
+
+        warm_up(self.scenario)  # compiled kernels loaded before the watchdog is armed
+        return open_for_scenario(self.hardware, self.scenario, self.port)
+
     def _run_once(self) -> str:
-        from snakeshape.experiments.runner import make_knowledge, make_twin
+        wall0 = time.perf_counter()
+        robot = self._open_robot()
+        try:
+            return self._drive(robot, wall0)
+        finally:
+            self.robot = None
+            close = getattr(robot, "close", None)
+            if self.hardware is not None and callable(close):
+                close()  # torque off (held, if the e-stop is latched)
+
+    def _drive(self, twin: Any, wall0: float) -> str:
+        from snakeshape.experiments.runner import hardware_metrics, make_knowledge
 
         sc = self.scenario
-        wall0 = time.perf_counter()
-        twin = make_twin(sc, self.knowledge)  # the twin stays here: the driver never sees it
+        self.robot = twin  # the twin stays here: the driver never sees it
         ctl = SnakeController.from_joint_angles(sc.robot, sc.initial_joint_angles, sc.period)
         driver = ConsoleDriver(
             sc.robot, sc.period, make_knowledge(sc, twin, self.knowledge), self.goal_x,
             self.commands, self.speed, self.autonomy, realtime=self.realtime,
-            axis_y=float(sc.head_position[1]),
+            axis_y=float(sc.head_position[1]), real_time_robot=self.hardware is not None,
         )  # fmt: skip
         self.driver = driver
         log = RunLog(sc.robot, self.max_steps, self.out / "log.csv")
@@ -369,7 +422,7 @@ class ConsoleSession:
             self.speed = driver.speed
             m = console_metrics(sc, driver, log, twin, wall_seconds=time.perf_counter() - wall0,
                                 error=error, rate_limited=ctl.rate_limited_count,
-                                error_cause=cause)  # fmt: skip
+                                error_cause=cause, extra=hardware_metrics(twin))  # fmt: skip
             write_json(self.out / "metrics.json", m.to_json())
             self.last_metrics = m
             self.runs += 1

@@ -226,32 +226,19 @@ def default_names(robot: RobotParams) -> tuple[list[str], list[str]]:
 
 
 # ------------------------------------------------------------------------ observer
-class McapLog:
-    """Observer writing the run to an MCAP file of ROS 2 messages (see :data:`TOPICS`).
+class RosTopics:
+    """An observer that turns every period into the ROS 2 messages of :data:`TOPICS`.
+
+    Subclasses say where the messages go (:meth:`_write`): :class:`McapLog` writes
+    them to a file, :class:`~snakeshape.observers.live_view.LiveView` streams them.
 
     Args:
-        path: the file to write, or a directory (then ``path / "log.mcap"``).
         robot_params: the robot (joint and wheel counts, names in the metadata).
         joint_names: names of the 2n-1 joints, optionally followed by the 2n wheel
             motors (default :func:`default_names`).
-
-    Raises :class:`~snakeshape.errors.SnakeshapeError` when mcap is not installed or
-    the names do not fit the robot. The file is opened in :meth:`start`.
     """
 
-    def __init__(
-        self,
-        path: Path | str,
-        robot_params: RobotParams,
-        joint_names: Sequence[str] | None = None,
-    ):
-        try:
-            from mcap_ros2.writer import Writer
-        except ImportError:
-            raise SnakeshapeError(INSTALL_HINT) from None
-        self._writer_class = Writer
-        p = Path(path)
-        self.path = p / "log.mcap" if p.is_dir() else p
+    def __init__(self, robot_params: RobotParams, joint_names: Sequence[str] | None = None):
         self.robot = robot_params
         joints, wheels = default_names(robot_params)
         if joint_names is not None:
@@ -267,53 +254,37 @@ class McapLog:
         self.joint_names, self.wheel_names = joints, wheels
         self.period = 0.05
         self.steps = 0  # periods written
-        self._writer: Any = None
-        self._file: Any = None
-        self._schemas: dict[str, Any] = {}
+        self._writer: Any = None  # set by a subclass's start: messages flow while not None
         self._label: str | None = None
         self._mode: str | None = None
         self._n_events = 0
         self._truth_pose: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
         self._closed = False
 
-    # -- observer protocol
     def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
-        """Open the file, write schemas and the run's metadata."""
+        """Note the period and whether the robot knows its true pose (the twin)."""
         self.period = float(robot.period)
         truth = getattr(robot, "true_head_pose", None)
         self._truth_pose = truth if callable(truth) else None
-        try:
-            self._file = self.path.open("wb")
-        except OSError as exc:
-            raise SnakeshapeError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        try:
-            self._writer = self._writer_class(self._file, chunk_size=CHUNK_SIZE)
-            for datatype in {t for t, _ in TOPICS.values()}:
-                self._schemas[datatype] = self._writer.register_msgdef(datatype, msgdef(datatype))
-            r = self.robot
-            self._writer.add_metadata(
-                "snakeshape",
-                {
-                    "robot": r.name,
-                    "n_wheels": str(r.n_wheels),
-                    "link_length_m": repr(r.link_length),
-                    "wheel_radius_m": repr(r.wheel_radius),
-                    "period_s": repr(self.period),
-                    "joint_names": ",".join(self.joint_names),
-                    "wheel_names": ",".join(self.wheel_names),
-                    "frames": f"{HEAD_FRAME},{MISSION_FRAME},{WORLD_FRAME}",
-                    "time": "k * period_s from the step count; 0 at the start",
-                },
-            )
-        except BaseException:
-            self._writer = None
-            self._file.close()
-            raise
+
+    def metadata(self) -> dict[str, str]:
+        """The run's description (robot, names, frames, time base)."""
+        r = self.robot
+        return {
+            "robot": r.name,
+            "n_wheels": str(r.n_wheels),
+            "link_length_m": repr(r.link_length),
+            "wheel_radius_m": repr(r.wheel_radius),
+            "period_s": repr(self.period),
+            "joint_names": ",".join(self.joint_names),
+            "wheel_names": ",".join(self.wheel_names),
+            "frames": f"{HEAD_FRAME},{MISSION_FRAME},{WORLD_FRAME}",
+            "time": "k * period_s from the step count; 0 at the start",
+        }
 
     def _write(self, topic: str, msg: dict[str, Any], ns: int) -> None:
-        self._writer.write_message(
-            topic, self._schemas[TOPICS[topic][0]], msg, log_time=ns, publish_time=ns
-        )
+        """Send one message (``TOPICS[topic]``'s type) stamped ``ns``."""
+        raise NotImplementedError
 
     def record(
         self, k: int, reading: Reading, cmd: Command, head: HeadCommand, driver: Driver
@@ -397,6 +368,63 @@ class McapLog:
             e_ns = round(t * 1e9) if isinstance(t, int | float) and math.isfinite(t) else ns
             self._write("/events", {"data": f"{kind}: {detail}" if detail else kind}, max(0, e_ns))
         self._n_events = len(events)
+
+    def close(self, error: str | None) -> None:
+        self._closed = True
+
+
+class McapLog(RosTopics):
+    """Observer writing the run to an MCAP file of ROS 2 messages (see :data:`TOPICS`).
+
+    Args:
+        path: the file to write, or a directory (then ``path / "log.mcap"``).
+        robot_params: the robot (joint and wheel counts, names in the metadata).
+        joint_names: names of the 2n-1 joints, optionally followed by the 2n wheel
+            motors (default :func:`default_names`).
+
+    Raises :class:`~snakeshape.errors.SnakeshapeError` when mcap is not installed or
+    the names do not fit the robot. The file is opened in :meth:`start`.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        robot_params: RobotParams,
+        joint_names: Sequence[str] | None = None,
+    ):
+        try:
+            from mcap_ros2.writer import Writer
+        except ImportError:
+            raise SnakeshapeError(INSTALL_HINT) from None
+        super().__init__(robot_params, joint_names)
+        self._writer_class = Writer
+        p = Path(path)
+        self.path = p / "log.mcap" if p.is_dir() else p
+        self._file: Any = None
+        self._schemas: dict[str, Any] = {}
+
+    # -- observer protocol
+    def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
+        """Open the file, write schemas and the run's metadata."""
+        super().start(robot, controller, reading)
+        try:
+            self._file = self.path.open("wb")
+        except OSError as exc:
+            raise SnakeshapeError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        try:
+            self._writer = self._writer_class(self._file, chunk_size=CHUNK_SIZE)
+            for datatype in {t for t, _ in TOPICS.values()}:
+                self._schemas[datatype] = self._writer.register_msgdef(datatype, msgdef(datatype))
+            self._writer.add_metadata("snakeshape", self.metadata())
+        except BaseException:
+            self._writer = None
+            self._file.close()
+            raise
+
+    def _write(self, topic: str, msg: dict[str, Any], ns: int) -> None:
+        self._writer.write_message(
+            topic, self._schemas[TOPICS[topic][0]], msg, log_time=ns, publish_time=ns
+        )
 
     def close(self, error: str | None) -> None:
         """Write the run's end (steps, error) and the summary; close the file (once)."""
