@@ -100,7 +100,7 @@ def test_the_live_view_streams_what_the_log_holds(tmp_path) -> None:
 
 
 def test_a_remote_live_view_needs_the_token() -> None:
-    with pytest.raises(SnakeshapeError, match="--allow-remote"):
+    with pytest.raises(SnakeshapeError, match=r"--live-host 0\.0\.0\.0.*--allow-remote"):
         LiveView(ROBOT, host="0.0.0.0", port=0)
     view = LiveView(ROBOT, host="0.0.0.0", port=0, allow_remote=True)
     try:

@@ -79,7 +79,7 @@ def _cmd_console(args: argparse.Namespace) -> int:
                              port=args.serial_port)  # fmt: skip
     app = ConsoleApp(session, host, args.port)
     try:
-        robot = f"servos on {args.serial_port or hw.port}" if hw is not None else "the twin"
+        robot = "the twin" if hw is None else f"servos on {args.serial_port or hw.hardware.port}"
         _serve(app, f"{scenario.name} on {robot}, knowledge {session.knowledge} (log in {out})")
     finally:
         app.close()

@@ -59,7 +59,7 @@ class LiveView(RosTopics):
             from mcap_ros2._dynamic import serialize_dynamic
         except ImportError:
             raise SnakeshapeError(INSTALL_HINT) from None
-        check_host(host, allow_remote, "the live view")
+        check_host(host, allow_remote, "the live view", "--live-host")
         if not 0 <= port <= 65535:
             raise SnakeshapeError(f"--live-port must be in [0, 65535], got {port}")
         super().__init__(robot_params, joint_names)

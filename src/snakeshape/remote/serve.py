@@ -10,11 +10,13 @@ from snakeshape.remote.gate import TokenGate
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
-def check_host(host: str, allow_remote: bool, what: str = "the console") -> str:
+def check_host(
+    host: str, allow_remote: bool, what: str = "the console", option: str = "--host"
+) -> str:
     """``host`` if it is loopback or ``allow_remote``; else SnakeshapeError."""
     if host not in LOOPBACK and not allow_remote:
         raise SnakeshapeError(
-            f"--host {host}: {what} binds loopback ({', '.join(LOOPBACK)}) unless "
+            f"{option} {host}: {what} binds loopback ({', '.join(LOOPBACK)}) unless "
             "--allow-remote is given (then a secret token printed at start is needed to "
             "connect)"
         )
