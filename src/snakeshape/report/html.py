@@ -4,67 +4,100 @@ The pages need no network: the style is inline, figures are relative links to fi
 next to the page (or embedded as base64 with ``embed=True``) and the video a
 ``<video src="run.mp4">`` when the run made one. Every link points at a file that
 exists when the page is written.
+
+The layout is in the Jinja2 templates ``run.html.j2`` and ``study.html.j2``
+(:mod:`snakeshape.report.render`); the functions here prepare what they show as
+plain text and numbers.
 """
 
 from __future__ import annotations
 
 import base64
-import contextlib
 import datetime as _dt
 import enum
-import html
+import json
 import math
 import os
 import shlex
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
-from snakeshape.errors import SnakeshapeError
 from snakeshape.experiments.runner import RunResult
 from snakeshape.experiments.scenario import Scenario, builtin_scenarios
 from snakeshape.io import to_plain
 from snakeshape.report.figures import METHOD_COLORS, METHOD_NAMES, event_markers
+from snakeshape.report.render import render, write_text_atomic
 from snakeshape.report.run_report import RUN_FIGURES, run_title
 from snakeshape.results import RunMetrics
 
-CSS = """
-body{font:14px/1.45 system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0;color:#222;
-background:#fafafa}
-main{max-width:1100px;margin:0 auto;padding:1.2em 1.5em 3em}
-h1{font-size:1.6em;margin:.2em 0}h2{font-size:1.2em;margin:1.6em 0 .5em;border-bottom:1px solid
-#ddd;padding-bottom:.2em}
-code,pre{font:12.5px/1.4 ui-monospace,"DejaVu Sans Mono",Menlo,monospace}
-pre{background:#f0f0f0;padding:.7em 1em;overflow-x:auto;border-radius:4px}
-table{border-collapse:collapse;margin:.4em 0}th,td{padding:.25em .7em;border-bottom:1px solid
-#e3e3e3;text-align:left;vertical-align:top}th{background:#f0f0f0;font-weight:600}
-td.num{text-align:right;font-variant-numeric:tabular-nums}
-.badge{display:inline-block;padding:.15em .7em;border-radius:1em;color:#fff;font-weight:600}
-.ok{background:#1a7f37}.bad{background:#c62828}.err{background:#6a1b9a}
-.desc{color:#555;max-width:60em}figure{margin:1em 0}figure img{max-width:100%;
-border:1px solid #ddd;background:#fff}figcaption{color:#555;font-size:.92em}
-video{max-width:100%;border:1px solid #ddd}.grid{display:grid;grid-template-columns:
-repeat(auto-fit,minmax(16em,1fr));gap:.2em 2em}.swatch{display:inline-block;width:.9em;
-height:.9em;border-radius:2px;margin-right:.4em;vertical-align:-.1em}
-.muted{color:#777}
-"""
+__all__ = [
+    "default_command",
+    "scenario_toml",
+    "wilson_interval",
+    "write_run_page",
+    "write_study_page",
+    "write_text_atomic",
+]
+
+Row = tuple[str, ...]
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and :func:`os.replace`."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise SnakeshapeError(f"{path}: cannot write ({exc.strerror or exc})") from None
+class Link(NamedTuple):
+    href: str
+    text: str
 
 
-def _e(x: Any) -> str:
-    return html.escape(str(x), quote=True)
+class Figure(NamedTuple):
+    """A figure on a page: ``src`` a file name beside the page or a ``data:`` URI."""
+
+    id: str
+    src: str
+    alt: str
+    caption: str
+    lazy: bool
+    links: tuple[Link, ...]
+
+
+class Badge(NamedTuple):
+    css: str  # "ok", "bad" or "err"
+    text: str
+
+
+class Video(NamedTuple):
+    src: str
+    poster: str  # "" for none
+
+
+class Source(NamedTuple):
+    name: str
+    text: str
+
+
+class FileItem(NamedTuple):
+    name: str
+    kib: str
+
+
+class MethodRow(NamedTuple):
+    """One method's line of the study's success table (numbers already formatted)."""
+
+    name: str
+    color: str
+    trials: int
+    crossed: int
+    rate: str
+    interval: str
+    stuck_events: str
+    recoveries: str
+    extra: tuple[str, ...]
+
+
+class Trial(NamedTuple):
+    label: str
+    href: str
+    extra: tuple[Link, ...]
 
 
 def _fmt(v: Any, unit: str = "", digits: int = 3) -> str:
@@ -82,42 +115,17 @@ def _fmt(v: Any, unit: str = "", digits: int = 3) -> str:
     return f"{v} {unit}".strip()
 
 
-def _table(rows: Iterable[Sequence[Any]], head: Sequence[str] | None = None) -> str:
-    out = ["<table>"]
-    if head:
-        out.append("<tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>")
-    for r in rows:
-        cells = []
-        for c in r:
-            num = isinstance(c, int | float) and not isinstance(c, bool)
-            txt = _fmt(c) if not isinstance(c, str) else c
-            cells.append(f'<td class="num">{_e(txt)}</td>' if num else f"<td>{_e(txt)}</td>")
-        out.append("<tr>" + "".join(cells) + "</tr>")
-    out.append("</table>")
-    return "\n".join(out)
-
-
-def _page(title: str, body: str) -> str:
-    return (
-        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-        f"<title>{_e(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n<main>\n"
-        f"{body}\n</main>\n</body>\n</html>\n"
+def _vector_links(out: Path, stem: str) -> tuple[Link, ...]:
+    """Links to the SVG and PDF versions of figure ``stem`` that exist in ``out``."""
+    return tuple(
+        Link(f"{stem}.{f}", f.upper()) for f in ("svg", "pdf") if (out / f"{stem}.{f}").is_file()
     )
 
 
-def _img(out: Path, name: str, alt: str, embed: bool) -> str:
-    p = out / name
-    if embed:
-        data = base64.b64encode(p.read_bytes()).decode("ascii")
-        return f'<img src="data:image/png;base64,{data}" alt="{_e(alt)}">'
-    return f'<img src="{_e(name)}" alt="{_e(alt)}" loading="lazy">'
-
-
-def _badge(m: RunMetrics) -> str:
-    cls = "ok" if m.success else ("err" if m.outcome.value == "error" else "bad")
+def _badge(m: RunMetrics) -> Badge:
+    css = "ok" if m.success else ("err" if m.outcome.value == "error" else "bad")
     cause = f" ({m.failure_cause.value})" if m.failure_cause is not None else ""
-    return f'<span class="badge {cls}">{_e(m.outcome.value)}{_e(cause)}</span>'
+    return Badge(css, m.outcome.value + cause)
 
 
 def default_command(m: RunMetrics, out: Path) -> str:
@@ -206,8 +214,8 @@ def _source_text(sc: Scenario, source: Path | None) -> tuple[str, str] | None:
 
 
 # ------------------------------------------------------------------ run page
-def _key_metrics(m: RunMetrics) -> list[tuple[str, str]]:
-    rows: list[tuple[str, str]] = [
+def _outcome_rows(m: RunMetrics) -> list[Row]:
+    rows: list[Row] = [
         ("kind", m.kind),
         ("outcome", m.outcome.value),
         ("success (own criteria)", _fmt(m.success)),
@@ -220,9 +228,13 @@ def _key_metrics(m: RunMetrics) -> list[tuple[str, str]]:
     rows.append(("loop time", _fmt(m.time_s, "s", 2)))
     sim, wall = _fmt(m.sim_seconds, "s", 1), _fmt(m.wall_seconds, "s", 1)
     rows.append(("simulated / wall time", f"{sim} / {wall} ({m.real_time_factor:.1f}× real time)"))
+    return rows
+
+
+def _travel_rows(m: RunMetrics) -> list[Row]:
     ratio = f" ({m.head_distance_m / m.commanded_m:.0%})" if m.commanded_m > 0 else ""
     travel = f"{_fmt(m.head_distance_m, 'm')} / {_fmt(m.commanded_m, 'm')}{ratio}"
-    rows.append(("head travel / commanded", travel))
+    rows: list[Row] = [("head travel / commanded", travel)]
     if m.tail_x_final_m is not None:
         goal = f" (goal {_fmt(m.goal_x_m, 'm')})" if m.goal_x_m is not None else ""
         rows.append(("tail x at the end", _fmt(m.tail_x_final_m, "m") + goal))
@@ -231,36 +243,29 @@ def _key_metrics(m: RunMetrics) -> list[tuple[str, str]]:
     if m.kind == "field" or m.stuck_events:
         rows.append(("stuck events / recoveries", f"{m.stuck_events} / {m.recoveries}"))
     if m.obstacle_force_before_N is not None:
-        rows.append(
-            (
-                "force on the obstacle before → after",
-                f"{_fmt(m.obstacle_force_before_N, 'N', 1)} → "
-                f"{_fmt(m.obstacle_force_after_N, 'N', 1)}",
-            )
-        )
-    if m.local is not None:
-        lm = m.local
-        rows.append(
-            (
-                "max control-point position error",
-                f"{_fmt(lm.max_position_error_m * 1e3, 'mm', 1)}"
-                + (
-                    f"; after 1 s {_fmt(lm.max_position_error_after_1s_m * 1e3, 'mm', 1)}"
-                    if lm.max_position_error_after_1s_m is not None
-                    else ""
-                ),
-            )
-        )
-        rows.append(
-            ("d_c first → last", f"{_fmt(lm.d_c_initial_m, 'm')} → {_fmt(lm.d_c_final_m, 'm')}")
-        )
-        rows.append(("V2 max", _fmt(lm.v2_max)))
-    rows.append(
-        (
-            "max |ψ| / limit (commanded, measured)",
-            f"{m.max_joint_ratio:.2f}, {m.max_joint_ratio_measured:.2f}",
-        )
-    )
+        before = _fmt(m.obstacle_force_before_N, "N", 1)
+        after = _fmt(m.obstacle_force_after_N, "N", 1)
+        rows.append(("force on the obstacle before → after", f"{before} → {after}"))
+    return rows
+
+
+def _local_rows(m: RunMetrics) -> list[Row]:
+    lm = m.local
+    if lm is None:
+        return []
+    error = _fmt(lm.max_position_error_m * 1e3, "mm", 1)
+    if lm.max_position_error_after_1s_m is not None:
+        error += f"; after 1 s {_fmt(lm.max_position_error_after_1s_m * 1e3, 'mm', 1)}"
+    return [
+        ("max control-point position error", error),
+        ("d_c first → last", f"{_fmt(lm.d_c_initial_m, 'm')} → {_fmt(lm.d_c_final_m, 'm')}"),
+        ("V2 max", _fmt(lm.v2_max)),
+    ]
+
+
+def _limit_rows(m: RunMetrics) -> list[Row]:
+    ratios = f"{m.max_joint_ratio:.2f}, {m.max_joint_ratio_measured:.2f}"
+    rows: list[Row] = [("max |ψ| / limit (commanded, measured)", ratios)]
     if m.roll_max_deg is not None:
         rows.append(("max body roll", _fmt(m.roll_max_deg, "°", 1)))
     if m.rate_limited_periods:
@@ -272,38 +277,102 @@ def _key_metrics(m: RunMetrics) -> list[tuple[str, str]]:
     return rows
 
 
-def _events_html(m: RunMetrics) -> str:
-    if not m.events:
-        return '<p class="muted">No events.</p>'
-    markers = event_markers((e.t, e.kind.value, e.detail) for e in m.events)
-    rows = [(str(mk.number), f"{mk.t:.2f}", mk.text) for mk in markers]
-    html_ = _table(rows, ("#", "t [s]", "what (numbers as in the figures)"))
-    if m.episodes:
-        ep = [
-            (
-                f"{e.t:.2f}",
-                ", ".join(
-                    f"wheels {p.front_wheel}-{p.rear_wheel} ({p.force_N:.0f} N)" for p in e.points
-                ),
-                f"{e.progress_ratio:.0%}",
-                e.plan or "no feasible plan",
-            )
-            for e in m.episodes
-        ]
-        html_ += "\n<h3>Stuck episodes</h3>\n" + _table(
-            ep, ("t [s]", "stuck points (contact force)", "progress in the window", "plan executed")
+def _key_metrics(m: RunMetrics) -> list[Row]:
+    """(name, value) rows of the outcome and key metrics table."""
+    return _outcome_rows(m) + _travel_rows(m) + _local_rows(m) + _limit_rows(m)
+
+
+def _phase_rows(m: RunMetrics) -> list[Row]:
+    return [
+        (
+            p.name,
+            p.mode,
+            f"{p.start_s:.2f}",
+            f"{p.end_s:.2f}",
+            f"{p.progress_m:.3f}",
+            f"{p.commanded_m:.3f}",
+            f"{p.progress_ratio:.0%}" if p.progress_ratio is not None else "–",
+            "stuck" if p.stuck else "",
         )
-    return html_
+        for p in m.phases
+    ]
 
 
-def _files_html(out: Path, names: Iterable[str]) -> str:
-    items = []
-    for n in names:
-        p = out / n
-        if p.is_file():
-            size = f'<span class="muted">({p.stat().st_size / 1024:.0f} KiB)</span>'
-            items.append(f'<li><a href="{_e(n)}">{_e(n)}</a> {size}</li>')
-    return "<ul>" + "".join(items) + "</ul>" if items else ""
+def _event_rows(m: RunMetrics) -> list[Row]:
+    markers = event_markers((e.t, e.kind.value, e.detail) for e in m.events)
+    return [(str(mk.number), f"{mk.t:.2f}", mk.text) for mk in markers]
+
+
+def _episode_rows(m: RunMetrics) -> list[Row]:
+    def points(e: Any) -> str:
+        return ", ".join(
+            f"wheels {p.front_wheel}-{p.rear_wheel} ({p.force_N:.0f} N)" for p in e.points
+        )
+
+    return [
+        (f"{e.t:.2f}", points(e), f"{e.progress_ratio:.0%}", e.plan or "no feasible plan")
+        for e in m.episodes
+    ]
+
+
+def _video(m: RunMetrics, out: Path) -> Video | None:
+    if not m.video or not (out / m.video).is_file():
+        return None
+    return Video(m.video, "snapshot.png" if (out / "snapshot.png").is_file() else "")
+
+
+def _run_figures(out: Path, embed: bool) -> list[Figure]:
+    """The run figures written in ``out``, in page order (PNG inlined with ``embed``)."""
+    figs = []
+    for stem, caption in RUN_FIGURES.items():
+        png = out / f"{stem}.png"
+        if not png.is_file():
+            continue
+        src = f"{stem}.png"
+        if embed:
+            src = "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode("ascii")
+        figs.append(Figure(stem, src, caption, caption, not embed, _vector_links(out, stem)))
+    return figs
+
+
+def _files(out: Path, m: RunMetrics) -> list[FileItem]:
+    names = ["metrics.json", "log.csv", m.video or "run.mp4", "snapshot.png"]
+    names += [f"{s}.{f}" for s in RUN_FIGURES for f in ("png", "svg", "pdf")]
+    return [
+        FileItem(n, f"{(out / n).stat().st_size / 1024:.0f}") for n in names if (out / n).is_file()
+    ]
+
+
+def _command_line(m: RunMetrics, out: Path, command: str | Sequence[str] | None) -> str:
+    if command is None:
+        return default_command(m, out)
+    if isinstance(command, str):
+        return command
+    return shlex.join(list(command))
+
+
+def run_page_context(
+    m: RunMetrics, scenario: Scenario, out: Path, command: str, embed: bool, source: Path | None
+) -> dict[str, Any]:
+    """What ``run.html.j2`` shows for the run with metrics ``m`` written in ``out``."""
+    src = _source_text(scenario, source)
+    return {
+        "title": run_title(m),
+        "badge": _badge(m),
+        "description": " ".join(scenario.description.split()),
+        "command": command,
+        "stamp": _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z"),
+        "python": sys.version.split()[0],
+        "metrics": _key_metrics(m),
+        "phases": _phase_rows(m),
+        "events": _event_rows(m),
+        "episodes": _episode_rows(m),
+        "video": _video(m, out),
+        "figures": _run_figures(out, embed),
+        "settings": scenario_toml(scenario),
+        "source": Source(Path(src[0]).name, src[1]) if src is not None else None,
+        "files": _files(out, m),
+    }
 
 
 def write_run_page(
@@ -325,93 +394,11 @@ def write_run_page(
     """
     out = Path(out)
     m = result.metrics
-    if command is None:
-        cmd = default_command(m, out)
-    elif isinstance(command, str):
-        cmd = command
-    else:
-        cmd = shlex.join(list(command))
-    title = run_title(m)
-    b: list[str] = [f"<h1>{_e(title)} {_badge(m)}</h1>"]
-    if scenario.description:
-        b.append(f'<p class="desc">{_e(" ".join(scenario.description.split()))}</p>')
-    b.append(f"<pre><code>{_e(cmd)}</code></pre>")
-    stamp = _dt.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
-    b.append(
-        f'<p class="muted">Written {_e(stamp)} by snakeshape (Python {sys.version.split()[0]}).</p>'
-    )
-    b.append("<h2>Outcome and key metrics</h2>")
-    b.append(_table(_key_metrics(m)))
-    if m.phases:
-        b.append("<h2>Phases</h2>")
-        rows = [
-            (
-                p.name,
-                p.mode,
-                f"{p.start_s:.2f}",
-                f"{p.end_s:.2f}",
-                f"{p.progress_m:.3f}",
-                f"{p.commanded_m:.3f}",
-                f"{p.progress_ratio:.0%}" if p.progress_ratio is not None else "–",
-                "stuck" if p.stuck else "",
-            )
-            for p in m.phases
-        ]
-        b.append(
-            _table(
-                rows,
-                (
-                    "phase",
-                    "mode",
-                    "from [s]",
-                    "to [s]",
-                    "progress [m]",
-                    "commanded [m]",
-                    "ratio",
-                    "",
-                ),
-            )
-        )
-        b.append(
-            '<p class="muted">Progress: the head\'s travel along the path it actually '
-            "drove; times from the start of the loop (settling excluded).</p>"
-        )
-    b.append("<h2>Events</h2>")
-    b.append(_events_html(m))
-    video = out / m.video if m.video else None
-    if video is not None and video.is_file():
-        b.append("<h2>Video</h2>")
-        poster = ' poster="snapshot.png"' if (out / "snapshot.png").is_file() else ""
-        b.append(f'<video src="{_e(m.video)}" controls preload="metadata"{poster}></video>')
-    b.append("<h2>Figures</h2>")
-    shown = 0
-    for stem, caption in RUN_FIGURES.items():
-        if not (out / f"{stem}.png").is_file():
-            continue
-        shown += 1
-        alts = [f for f in ("svg", "pdf") if (out / f"{stem}.{f}").is_file()]
-        links = " ".join(f'<a href="{stem}.{f}">{f.upper()}</a>' for f in alts)
-        b.append(
-            f'<figure id="{_e(stem)}">{_img(out, stem + ".png", caption, embed)}'
-            f"<figcaption>{_e(caption)} {links}</figcaption></figure>"
-        )
-    if not shown:
-        b.append('<p class="muted">No figures were written.</p>')
-    b.append("<h2>Settings</h2>")
-    b.append('<p class="muted">The scenario as run (seed and method applied):</p>')
-    b.append(f"<pre><code>{_e(scenario_toml(scenario))}</code></pre>")
-    src = _source_text(scenario, source)
-    if src is not None:
-        b.append(
-            f"<details><summary>Scenario file <code>{_e(Path(src[0]).name)}</code>"
-            f"</summary><pre><code>{_e(src[1])}</code></pre></details>"
-        )
-    b.append("<h2>Files</h2>")
-    names = ["metrics.json", "log.csv", m.video or "run.mp4", "snapshot.png"]
-    names += [f"{s}.{f}" for s in RUN_FIGURES for f in ("png", "svg", "pdf")]
-    b.append(_files_html(out, names))
+    cmd = _command_line(m, out, command)
     path = out / "report.html"
-    write_text_atomic(path, _page(title, "\n".join(b)))
+    write_text_atomic(
+        path, render("run.html.j2", **run_page_context(m, scenario, out, cmd, embed, source))
+    )
     return path
 
 
@@ -427,20 +414,19 @@ def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     return (max(0.0, c - h), min(1.0, c + h))
 
 
-def _trial_links(trials_dir: Path, page_dir: Path) -> list[tuple[str, str, list[str]]]:
-    """(label, href to its data, extra hrefs) for each trial file under ``trials_dir``."""
+def _trial_links(trials_dir: Path, page_dir: Path) -> list[Trial]:
+    """Each trial file under ``trials_dir``: its label, a link to its data and to the
+    page and progress figure beside a ``metrics.json``."""
     if not trials_dir.is_dir():
         return []
     out = []
     for p in sorted(trials_dir.rglob("*.json")):
-        href = _rel(p, page_dir)
         extra = []
         for sib in ("report.html", "progress.png"):
             q = p.parent / sib
             if q.is_file() and p.name == "metrics.json":
-                extra.append(_rel(q, page_dir))
-        label = str(p.relative_to(trials_dir))
-        out.append((label, href, extra))
+                extra.append(Link(_rel(q, page_dir), q.name))
+        out.append(Trial(str(p.relative_to(trials_dir)), _rel(p, page_dir), tuple(extra)))
     return out
 
 
@@ -452,6 +438,97 @@ def _num(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.3g}"
     return str(v)
+
+
+def _e_json(v: Any) -> str:
+    s = json.dumps(to_plain(v, json_floats=False), default=str)
+    return s if len(s) <= 300 else s[:297] + "…"
+
+
+_FACTS = ("trials", "first_seed", "methods", "workers")
+_KNOWN = {"trials", "crossed", "success_rate", "ci95", "stuck_events", "recoveries", "failures"}
+
+
+def _facts(summary: Mapping[str, Any]) -> list[Row]:
+    def show(v: Any) -> str:
+        return ", ".join(map(str, v)) if isinstance(v, list) else _num(v)
+
+    return [(k, show(summary[k])) for k in _FACTS if k in summary]
+
+
+def _extra_keys(per: Mapping[str, Any]) -> list[str]:
+    """Per-method scalar values the success table shows besides the known ones."""
+    return sorted(
+        {
+            k
+            for r in per.values()
+            for k, v in r.items()
+            if k not in _KNOWN and not isinstance(v, dict | list)
+        }
+    )
+
+
+def _method_row(mth: str, r: Mapping[str, Any], extra_keys: Sequence[str]) -> MethodRow:
+    n = int(r.get("trials", 0) or 0)
+    k = int(r.get("crossed", 0) or 0)
+    rate = r.get("success_rate", k / n if n else float("nan"))
+    ci = r.get("ci95")
+    lo, hi = (float(ci[0]), float(ci[1])) if ci and len(ci) == 2 else wilson_interval(k, n)
+    return MethodRow(
+        name=METHOD_NAMES.get(mth, mth),
+        color=METHOD_COLORS.get(mth, "#999"),
+        trials=n,
+        crossed=k,
+        rate=f"{float(rate):.0%}",
+        interval=f"{lo:.0%} – {hi:.0%}",
+        stuck_events=_num(r.get("stuck_events", "–")),
+        recoveries=_num(r.get("recoveries", "–")),
+        extra=tuple(_num(r.get(x, "–")) for x in extra_keys),
+    )
+
+
+def _failure_rows(per: Mapping[str, Any], causes: Sequence[str]) -> list[Row]:
+    return [
+        (METHOD_NAMES.get(mth, mth), *(str((r.get("failures") or {}).get(c, 0)) for c in causes))
+        for mth, r in per.items()
+    ]
+
+
+def _study_figures(out: Path, figures: Sequence[str] | None) -> list[Figure]:
+    figs = list(figures) if figures is not None else sorted(p.name for p in out.glob("*.png"))
+    return [
+        Figure("", f, Path(f).stem, f, False, _vector_links(out, Path(f).stem))
+        for f in figs
+        if (out / f).is_file()
+    ]
+
+
+def study_page_context(
+    summary: Mapping[str, Any],
+    out: Path,
+    trials_dir: Path | None,
+    figures: Sequence[str] | None,
+    command: str | None,
+) -> dict[str, Any]:
+    """What ``study.html.j2`` shows for a study's ``summary`` written in ``out``."""
+    per: Mapping[str, Any] = summary.get("per_method", {}) or {}
+    extra = _extra_keys(per)
+    causes = sorted({str(c) for r in per.values() for c in (r.get("failures") or {})})
+    shown = ("per_method", "scenario", *_FACTS)
+    return {
+        "title": f"Study: {summary.get('scenario', 'study')}",
+        "command": command or "",
+        "facts": _facts(summary),
+        "extra_keys": extra,
+        "methods": [_method_row(mth, r, extra) for mth, r in per.items()],
+        "interval_given": any("ci95" in r for r in per.values()),
+        "causes": causes,
+        "failures": _failure_rows(per, causes),
+        "figures": _study_figures(out, figures),
+        "other": [(k, _e_json(v)) for k, v in summary.items() if k not in shown],
+        "summary_json": (out / "summary.json").is_file(),
+        "trials": _trial_links(Path(trials_dir), out) if trials_dir is not None else None,
+    }
 
 
 def write_study_page(
@@ -472,117 +549,7 @@ def write_study_page(
     Unknown keys are shown, not refused.
     """
     out = Path(out)
-    per: Mapping[str, Any] = summary.get("per_method", {}) or {}
-    scen = summary.get("scenario", "study")
-    title = f"Study: {scen}"
-    b = [f"<h1>{_e(title)}</h1>"]
-    facts = [
-        (k, _num(summary[k]))
-        for k in ("trials", "first_seed", "methods", "workers")
-        if k in summary
-    ]
-    if command:
-        b.append(f"<pre><code>{_e(command)}</code></pre>")
-    if facts:
-        b.append(
-            _table(
-                [
-                    (k, v if not isinstance(summary[k], list) else ", ".join(map(str, summary[k])))
-                    for k, v in facts
-                ]
-            )
-        )
-    b.append("<h2>Success by method</h2>")
-    causes = sorted({str(c) for r in per.values() for c in (r.get("failures") or {})})
-    head = ["method", "trials", "crossed", "rate", "95 % interval", "stuck events", "recoveries"]
-    known = {"trials", "crossed", "success_rate", "ci95", "stuck_events", "recoveries", "failures"}
-    extra_keys = sorted(
-        {
-            k
-            for r in per.values()
-            for k, v in r.items()
-            if k not in known and not isinstance(v, dict | list)
-        }
-    )
-    head += extra_keys
-    rows_html = ["<table>", "<tr>" + "".join(f"<th>{_e(h)}</th>" for h in head) + "</tr>"]
-    for mth, r in per.items():
-        n = int(r.get("trials", 0) or 0)
-        k = int(r.get("crossed", 0) or 0)
-        rate = r.get("success_rate", k / n if n else float("nan"))
-        ci = r.get("ci95")
-        lo, hi = (float(ci[0]), float(ci[1])) if ci and len(ci) == 2 else wilson_interval(k, n)
-        sw = METHOD_COLORS.get(mth, "#999")
-        cells = [
-            f'<td><span class="swatch" style="background:{_e(sw)}"></span>'
-            f"{_e(METHOD_NAMES.get(mth, mth))}</td>",
-            f'<td class="num">{n}</td>',
-            f'<td class="num">{k}</td>',
-            f'<td class="num">{float(rate):.0%}</td>',
-            f'<td class="num">{lo:.0%} – {hi:.0%}</td>',
-            f'<td class="num">{_e(_num(r.get("stuck_events", "–")))}</td>',
-            f'<td class="num">{_e(_num(r.get("recoveries", "–")))}</td>',
-        ]
-        cells += [f'<td class="num">{_e(_num(r.get(x, "–")))}</td>' for x in extra_keys]
-        rows_html.append("<tr>" + "".join(cells) + "</tr>")
-    rows_html.append("</table>")
-    b.append("\n".join(rows_html))
-    b.append(
-        '<p class="muted">Interval: 95 % '
-        + (
-            "as given by the study"
-            if any("ci95" in r for r in per.values())
-            else "Wilson score interval of crossed/trials"
-        )
-        + ".</p>"
-    )
-    b.append("<h2>Failures by cause</h2>")
-    if causes:
-        frows = [
-            [METHOD_NAMES.get(mth, mth)]
-            + [str((r.get("failures") or {}).get(c, 0)) for c in causes]
-            for mth, r in per.items()
-        ]
-        b.append(_table(frows, ["method", *causes]))
-    else:
-        b.append('<p class="muted">No failures.</p>')
-    figs = list(figures) if figures is not None else sorted(p.name for p in out.glob("*.png"))
-    figs = [f for f in figs if (out / f).is_file()]
-    if figs:
-        b.append("<h2>Figures</h2>")
-        for f in figs:
-            stem = Path(f).stem
-            alts = [x for x in ("svg", "pdf") if (out / f"{stem}.{x}").is_file()]
-            links = " ".join(f'<a href="{_e(stem)}.{x}">{x.upper()}</a>' for x in alts)
-            b.append(
-                f'<figure><img src="{_e(f)}" alt="{_e(stem)}">'
-                f"<figcaption>{_e(f)} {links}</figcaption></figure>"
-            )
-    shown_keys = ("per_method", "scenario", "trials", "first_seed", "methods", "workers")
-    rest = {k: v for k, v in summary.items() if k not in shown_keys}
-    if rest:
-        b.append("<h2>Other summary values</h2>")
-        b.append(_table([(k, _e_json(v)) for k, v in rest.items()]))
-    if (out / "summary.json").is_file():
-        b.append('<p><a href="summary.json">summary.json</a></p>')
-    if trials_dir is not None:
-        trials = _trial_links(Path(trials_dir), out)
-        b.append(f"<h2>Trials ({len(trials)})</h2>")
-        if trials:
-            items = []
-            for label, href, extra in trials:
-                more = " ".join(f'<a href="{_e(x)}">{_e(Path(x).name)}</a>' for x in extra)
-                items.append(f'<li><a href="{_e(href)}">{_e(label)}</a> {more}</li>')
-            b.append('<ul class="grid">' + "".join(items) + "</ul>")
-        else:
-            b.append('<p class="muted">No trial files found.</p>')
+    context = study_page_context(summary, out, trials_dir, figures, command)
     path = out / name
-    write_text_atomic(path, _page(title, "\n".join(b)))
+    write_text_atomic(path, render("study.html.j2", **context))
     return path
-
-
-def _e_json(v: Any) -> str:
-    import json
-
-    s = json.dumps(to_plain(v, json_floats=False), default=str)
-    return s if len(s) <= 300 else s[:297] + "…"
