@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ParamSpec, TypeVar
+from typing import Any, NamedTuple, ParamSpec, TypeVar
 
 import matplotlib
 import numpy as np
@@ -34,7 +34,7 @@ from matplotlib.ticker import MaxNLocator
 
 from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.robot import RobotParams
-from snakeshape.sim.terrain import Terrain
+from snakeshape.sim.terrain import Box, Terrain
 
 #: One colour per recovery method, shared by every run and study figure (Okabe-Ito palette).
 METHOD_COLORS: dict[str, str] = {"shape-shift": "#7f7f7f", "paper": "#0072B2", "auto": "#D55E00"}
@@ -492,6 +492,44 @@ def joint_limits_figure(
     return save_figure(fig, path, formats)
 
 
+class _BodyExtent(NamedTuple):
+    """The axes' limits of a body figure and the terrain boxes within them."""
+
+    x0: float
+    x1: float
+    y0: float
+    y1: float
+    z1: float
+    boxes: list[Box]
+
+
+def _body_extent(pts: np.ndarray, terrain: Terrain | None) -> _BodyExtent:
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    margin = 0.08
+    x0, x1 = lo[0] - margin, hi[0] + margin
+    boxes = [b for b in (terrain.boxes if terrain else ()) if b.x + b.length / 2 > x0
+             and b.x - b.length / 2 < x1]  # fmt: skip
+    z1 = max(hi[2], max((b.height for b in boxes), default=0.0)) + 0.05
+    y0 = min(lo[1], min((b.y - b.width / 2 for b in boxes), default=lo[1])) - margin
+    y1 = max(hi[1], max((b.y + b.width / 2 for b in boxes), default=hi[1])) + margin
+    y0, y1 = max(y0, lo[1] - 0.4), min(y1, hi[1] + 0.4)
+    return _BodyExtent(x0, x1, y0, y1, max(z1, 0.25), boxes)
+
+
+def _draw_boxes(a_side: Axes, a_top: Axes, boxes: Sequence[Box], kind: str) -> list[Any]:
+    """The boxes in both views, darker the higher; the legend handle (none without boxes)."""
+    hmax = max((b.height for b in boxes), default=1.0)
+    for b in boxes:
+        shade = str(0.82 - 0.45 * b.height / max(hmax, 1e-9))
+        a_side.add_patch(Rectangle((b.x - b.length / 2, 0.0), b.length, b.height, fc=shade,
+                                   ec="0.35", lw=0.4, alpha=0.55, zorder=1))  # fmt: skip
+        a_top.add_patch(Rectangle((b.x - b.length / 2, b.y - b.width / 2), b.length, b.width,
+                                  fc=shade, ec="0.35", lw=0.4, zorder=1))  # fmt: skip
+    if not boxes:
+        return []
+    return [Patch(fc="0.6", ec="0.35", label=f"terrain ({kind}, darker = higher)")]
+
+
 @styled
 def body_figure(
     path: Path,
@@ -503,17 +541,8 @@ def body_figure(
 ) -> list[Path]:
     """Body shapes (head, joints, tail points) in a side view (x–z) and a top view
     (x–y) at equal scales, with the terrain's boxes."""
-    pts = np.vstack([p for _, p in shapes])
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    margin = 0.08
-    x0, x1 = lo[0] - margin, hi[0] + margin
-    boxes = [b for b in (terrain.boxes if terrain else ()) if b.x + b.length / 2 > x0
-             and b.x - b.length / 2 < x1]  # fmt: skip
-    z1 = max(hi[2], max((b.height for b in boxes), default=0.0)) + 0.05
-    y0 = min(lo[1], min((b.y - b.width / 2 for b in boxes), default=lo[1])) - margin
-    y1 = max(hi[1], max((b.y + b.width / 2 for b in boxes), default=hi[1])) + margin
-    y0, y1 = max(y0, lo[1] - 0.4), min(y1, hi[1] + 0.4)
-    z1 = max(z1, 0.25)
+    ext = _body_extent(np.vstack([p for _, p in shapes]), terrain)
+    x0, x1, y0, y1, z1 = ext.x0, ext.x1, ext.y0, ext.y1, ext.z1
     w = 9.0
     ax_w = w - 0.8
     h_side = ax_w * (z1 + 0.02) / (x1 - x0)
@@ -522,17 +551,7 @@ def body_figure(
     a_side, a_top = fig.subplots(
         2, 1, sharex=True, height_ratios=[max(h_side, 0.25), max(h_top, 0.25)]
     )
-    handles: list[Any] = []
-    hmax = max((b.height for b in boxes), default=1.0)
-    for b in boxes:
-        shade = str(0.82 - 0.45 * b.height / max(hmax, 1e-9))
-        a_side.add_patch(Rectangle((b.x - b.length / 2, 0.0), b.length, b.height, fc=shade,
-                                   ec="0.35", lw=0.4, alpha=0.55, zorder=1))  # fmt: skip
-        a_top.add_patch(Rectangle((b.x - b.length / 2, b.y - b.width / 2), b.length, b.width,
-                                  fc=shade, ec="0.35", lw=0.4, zorder=1))  # fmt: skip
-    if boxes:
-        kind = terrain.kind if terrain is not None else ""
-        handles.append(Patch(fc="0.6", ec="0.35", label=f"terrain ({kind}, darker = higher)"))
+    handles = _draw_boxes(a_side, a_top, ext.boxes, terrain.kind if terrain is not None else "")
     a_side.axhline(0.0, color="0.3", lw=0.8)
     for k, (label, p) in enumerate(shapes):
         c = SHAPE_COLORS[k % len(SHAPE_COLORS)]
