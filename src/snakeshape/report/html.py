@@ -30,7 +30,7 @@ from snakeshape.io import to_plain
 from snakeshape.report.figures import METHOD_COLORS, METHOD_NAMES, event_markers
 from snakeshape.report.render import render, write_text_atomic
 from snakeshape.report.run_report import RUN_FIGURES, run_title
-from snakeshape.results import RunMetrics
+from snakeshape.results import EpisodeRecord, RunMetrics
 
 __all__ = [
     "default_command",
@@ -304,7 +304,7 @@ def _event_rows(m: RunMetrics) -> list[Row]:
 
 
 def _episode_rows(m: RunMetrics) -> list[Row]:
-    def points(e: Any) -> str:
+    def points(e: EpisodeRecord) -> str:
         return ", ".join(
             f"wheels {p.front_wheel}-{p.rear_wheel} ({p.force_N:.0f} N)" for p in e.points
         )
@@ -394,11 +394,9 @@ def write_run_page(
     """
     out = Path(out)
     m = result.metrics
-    cmd = _command_line(m, out, command)
+    context = run_page_context(m, scenario, out, _command_line(m, out, command), embed, source)
     path = out / "report.html"
-    write_text_atomic(
-        path, render("run.html.j2", **run_page_context(m, scenario, out, cmd, embed, source))
-    )
+    write_text_atomic(path, render("run.html.j2", **context))
     return path
 
 
