@@ -27,10 +27,18 @@ class KinematicRobot:
     def read(self) -> Reading:
         n = self.robot.n_wheels
         return Reading(
-            self.k * self.period, self.q.copy(), np.zeros_like(self.q), self._wheels.copy(),
-            np.zeros((n, 2)), 1.0, np.zeros(2 * n),
-            np.array([0.0, 0.0, 9.81]), np.zeros(3),  # accelerometer (gravity), gyro
-        )  # fmt: skip
+            time=self.k * self.period,
+            joint_angles=self.q.copy(),
+            joint_speeds=np.zeros_like(self.q),
+            wheel_speeds=self._wheels.copy(),
+            wheel_torques=np.zeros((n, 2)),
+            wheel_torque_limit=1.0,
+            belly_forces=None,  # no belly sensors
+            imu_acc=np.array([0.0, 0.0, 9.81]),  # accelerometer (gravity)
+            imu_gyro=np.zeros(3),
+            joint_currents=np.zeros_like(self.q),  # servo present currents [A]
+            wheel_currents=np.zeros((n, 2)),
+        )
 
     def send(self, joint_targets, wheel_speeds):
         self._target, self._wheels = validate_command(self.robot, joint_targets, wheel_speeds)

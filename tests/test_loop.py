@@ -49,8 +49,11 @@ class KinematicRobot:
             torques[:] = 1.0
             wheels[:] = 0.0
         return Reading(
-            self.k * self.period, self.q.copy(), np.zeros_like(self.q), wheels,
-            torques, 1.0, belly, np.array([0.0, 0.0, 9.81]), np.zeros(3),
+            time=self.k * self.period, joint_angles=self.q.copy(),
+            joint_speeds=np.zeros_like(self.q), wheel_speeds=wheels, wheel_torques=torques,
+            wheel_torque_limit=1.0, belly_forces=belly, imu_acc=np.array([0.0, 0.0, 9.81]),
+            imu_gyro=np.zeros(3), joint_currents=np.zeros_like(self.q),
+            wheel_currents=torques / 1.78,
         )  # fmt: skip
 
     def send(self, joint_targets, wheel_speeds):

@@ -52,11 +52,17 @@ class Reading(NamedTuple):
         joint_angles: (2n-1,) [rad], head to tail.
         joint_speeds: (2n-1,) [rad/s].
         wheel_speeds: (n, 2) motor speeds [rad/s] (left, right), relative to the link.
-        wheel_torques: (n, 2) motor torques [N·m].
+        wheel_torques: (n, 2) motor torques [N·m], as the servos report them: the
+            present current times the torque constant (quantised like the current).
         wheel_torque_limit: the motor torque limit [N·m] (saturation reference).
-        belly_forces: (2n,) normal force on the underside of each link [N].
+        belly_forces: (2n,) normal force on the underside of each link [N], or None
+            when the robot has no belly sensors (``RobotParams.belly_sensors``).
         imu_acc: head accelerometer, specific force in the head link frame (3,) [m/s²];
         imu_gyro: head gyro, angular rate in the head link frame (3,) [rad/s].
+        joint_currents: (2n-1,) present current of each joint servo [A], signed in the
+            joint angle's sense (positive: torque towards a larger angle).
+        wheel_currents: (n, 2) present current of each wheel servo [A], signed in the
+            wheel speed's sense.
         range_scan: the range sensor's newest scan that arrived in this period, or
             None (no sensor, or none arrived: the sensor runs slower than the loop).
     """
@@ -67,9 +73,13 @@ class Reading(NamedTuple):
     wheel_speeds: np.ndarray
     wheel_torques: np.ndarray
     wheel_torque_limit: float
-    belly_forces: np.ndarray
+    belly_forces: np.ndarray | None
     imu_acc: np.ndarray
     imu_gyro: np.ndarray
+    # required, before the one default: a positional call of the older nine or ten
+    # fields fails instead of shifting its values into the wrong ones
+    joint_currents: np.ndarray
+    wheel_currents: np.ndarray
     range_scan: RangeScan | None = None
 
 
@@ -120,6 +130,11 @@ class GroundTruth(Protocol):
 
     def roll_angles(self) -> np.ndarray:
         """Roll of each link about its own x axis (2n,) [rad]."""
+        ...
+
+    def true_belly_forces(self) -> np.ndarray:
+        """Normal force on the underside of each link (2n,) [N], whether or not the
+        robot has belly sensors: an evaluation label, never a reading."""
         ...
 
 

@@ -27,8 +27,10 @@ def _quat_x(a: float) -> np.ndarray:
 
 def _reading(psi: np.ndarray, roll: float, k: int) -> Reading:
     z = np.zeros((N, 2))
-    return Reading(k * DT, psi, np.zeros_like(psi), z, z, 1.0, np.zeros(2 * N), np.zeros(3),
-                   np.zeros(3))  # fmt: skip
+    return Reading(time=k * DT, joint_angles=psi, joint_speeds=np.zeros_like(psi),
+                   wheel_speeds=z, wheel_torques=z, wheel_torque_limit=1.0,
+                   belly_forces=np.zeros(2 * N), imu_acc=np.zeros(3), imu_gyro=np.zeros(3),
+                   joint_currents=np.zeros_like(psi), wheel_currents=z)  # fmt: skip
 
 
 def _rot_x(roll: float) -> np.ndarray:

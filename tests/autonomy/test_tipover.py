@@ -109,8 +109,11 @@ def test_history_records_a_rolling_body_and_keeps_two_seconds():
     for k in range(60):
         phi = 0.0 if k < 40 else 0.05 * (k - 40)  # rolls at 1 rad/s after 2 s
         q = np.array([math.cos(phi / 2), math.sin(phi / 2), 0, 0])
-        rd = Reading(k * DT, np.zeros(ROBOT.n_joints), np.zeros(ROBOT.n_joints), z, z, 1.0,
-                     np.zeros(2 * N), np.zeros(3), np.zeros(3))  # fmt: skip
+        rd = Reading(time=k * DT, joint_angles=np.zeros(ROBOT.n_joints),
+                     joint_speeds=np.zeros(ROBOT.n_joints), wheel_speeds=z, wheel_torques=z,
+                     wheel_torque_limit=1.0, belly_forces=np.zeros(2 * N), imu_acc=np.zeros(3),
+                     imu_gyro=np.zeros(3), joint_currents=np.zeros(ROBOT.n_joints),
+                     wheel_currents=z)  # fmt: skip
         pose = body_pose(ROBOT, rd.joint_angles, q, np.array([0.0, 0.1, 0.05]))
         if k >= 50:
             wc[:, 0] = False  # left wheels lift

@@ -91,8 +91,11 @@ class FixedPose:
 def _reading(robot, t=0.0):
     n, nj = robot.n_wheels, robot.n_joints
     z = np.zeros((n, 2))
-    return Reading(t, np.zeros(nj), np.zeros(nj), z, z, 1.0, np.zeros(2 * n),
-                   np.array([0.0, 0.0, 9.81]), np.zeros(3))  # fmt: skip
+    return Reading(time=t, joint_angles=np.zeros(nj), joint_speeds=np.zeros(nj),
+                   wheel_speeds=z, wheel_torques=z, wheel_torque_limit=1.0,
+                   belly_forces=np.zeros(2 * n), imu_acc=np.array([0.0, 0.0, 9.81]),
+                   imu_gyro=np.zeros(3), joint_currents=np.zeros(nj),
+                   wheel_currents=z)  # fmt: skip
 
 
 def _twin(sc, mode="onboard"):

@@ -324,4 +324,6 @@ class StandIn:
             belly_forces=np.zeros(2 * n),
             imu_acc=acc,
             imu_gyro=gyro,
+            joint_currents=np.zeros(robot.n_joints),
+            wheel_currents=np.zeros((n, 2)),
         )

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -66,7 +68,11 @@ def test_reading_shapes():
     r = tw.read()
     assert r.joint_angles.shape == (17,) and r.wheel_speeds.shape == (9, 2)
     assert r.joint_speeds.shape == (17,) and r.wheel_torques.shape == (9, 2)
-    assert r.belly_forces.shape == (18,)
+    assert r.joint_currents.shape == (17,) and r.wheel_currents.shape == (9, 2)
+    assert r.belly_forces is None  # the paper's robot has no belly sensors
+    assert tw.true_belly_forces().shape == (18,)  # the twin's label, for evaluation
+    with_belly = MujocoRobot(replace(ROBOT, belly_sensors=True), terrain=flat())
+    assert with_belly.read().belly_forces.shape == (18,)
     assert r.imu_acc.shape == (3,) and r.imu_gyro.shape == (3,)
     assert r.time == 0.0 and r.range_scan is None  # the first scan is still in flight
     assert not hasattr(r, "imu_quat") and not hasattr(r, "head_position")

@@ -110,6 +110,10 @@ BOUNDS: dict[str, Bound] = {
     "EncoderSpec.position_counts": _b(0, 1 << 20),
     "EncoderSpec.velocity_unit": _b(0.0, 100.0, "rpm"),
     "EncoderSpec.position_noise_counts": _b(0.0, 100.0),
+    "ServoSpec.joint_torque_constant": _b(0.01, 20.0, "N·m/A"),
+    "ServoSpec.wheel_torque_constant": _b(0.01, 20.0, "N·m/A"),
+    "ServoSpec.current_unit": _b(0.0, 0.1, "A"),
+    "ServoSpec.current_noise_units": _b(0.0, 1000.0),
     # robot (kinematics.robot.RobotParams)
     "RobotParams.n_wheels": _b(2, 40),
     "RobotParams.link_length": _b(0.005, 2.0, "m"),

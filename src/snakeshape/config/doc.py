@@ -20,7 +20,13 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
     from snakeshape.experiments import scenario as sc
     from snakeshape.kinematics.robot import RobotParams
     from snakeshape.mapping.settings import MapSettings
-    from snakeshape.sensing.spec import EncoderSpec, ImuSpec, RangeSensorSpec, SensorSpec
+    from snakeshape.sensing.spec import (
+        EncoderSpec,
+        ImuSpec,
+        RangeSensorSpec,
+        SensorSpec,
+        ServoSpec,
+    )
     from snakeshape.sim import terrain
     from snakeshape.sim.model import SimParams
 
@@ -53,6 +59,7 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
         ("`[sensors.range]`", RangeSensorSpec),
         ("`[sensors.imu]`", ImuSpec),
         ("`[sensors.encoder]`", EncoderSpec),
+        ("`[sensors.servo]`", ServoSpec),
         ("`[mapping]`", MapSettings),
         ("`[estimator]`", EstimatorSettings),
     ]

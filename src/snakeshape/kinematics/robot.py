@@ -41,6 +41,9 @@ class RobotParams:
         wheel_radius: wheel radius ``r_w`` [m].
         wheel_offset: lateral distance ``l_w`` of each wheel from the centre line [m].
         joint_speed_limit: servo speed limit [rad/s] applied to joint commands.
+        belly_sensors: whether each link's underside carries a force sensor (a part of
+            the build: without them ``Reading.belly_forces`` is None). The
+            ``t2-snake-3.1`` preset has none, as the paper's robot.
         name: a label for reports.
     """
 
@@ -51,6 +54,7 @@ class RobotParams:
     wheel_radius: float = 0.050
     wheel_offset: float = 0.054
     joint_speed_limit: float = 4.0
+    belly_sensors: bool = True
     name: str = "custom"
 
     def __post_init__(self) -> None:
@@ -58,6 +62,11 @@ class RobotParams:
             raise SnakeshapeError(f"n_wheels must be an integer ≥ 2, got {self.n_wheels!r}")
         if self.n_wheels < 2:
             raise SnakeshapeError(f"n_wheels must be ≥ 2, got {self.n_wheels}")
+        if not isinstance(self.belly_sensors, bool | np.bool_):
+            raise SnakeshapeError(
+                f"belly_sensors must be true or false, got {self.belly_sensors!r}"
+            )
+        object.__setattr__(self, "belly_sensors", bool(self.belly_sensors))
         for f in ("link_length", "wheel_radius", "wheel_offset", "joint_speed_limit"):
             object.__setattr__(self, f, require_positive(f, getattr(self, f)))
         for f in ("yaw_limit", "pitch_limit"):
@@ -127,8 +136,9 @@ class RobotParams:
 
 
 PRESETS: dict[str, RobotParams] = {
-    # Paper Sect. 4: T² Snake-3.1, all wheels active.
-    "t2-snake-3.1": RobotParams(name="t2-snake-3.1"),
+    # Paper Sect. 4: T² Snake-3.1, all wheels active; no force sensors under the links
+    # (the paper's robot has none: a scenario that needs them says belly_sensors = true)
+    "t2-snake-3.1": RobotParams(belly_sensors=False, name="t2-snake-3.1"),
 }
 
 

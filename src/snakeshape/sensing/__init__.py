@@ -4,6 +4,6 @@ The models that produce readings from them live with the robot that has them (th
 twin's in :mod:`snakeshape.sim.sensors`; hardware reads real parts).
 """
 
-from snakeshape.sensing.spec import EncoderSpec, ImuSpec, RangeSensorSpec, SensorSpec
+from snakeshape.sensing.spec import EncoderSpec, ImuSpec, RangeSensorSpec, SensorSpec, ServoSpec
 
-__all__ = ["EncoderSpec", "ImuSpec", "RangeSensorSpec", "SensorSpec"]
+__all__ = ["EncoderSpec", "ImuSpec", "RangeSensorSpec", "SensorSpec", "ServoSpec"]

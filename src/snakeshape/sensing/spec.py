@@ -3,7 +3,8 @@
 Sources of the defaults are in ``docs/sensing.md``, which says for each value
 whether it is a datasheet figure or an assumption: the range sensor is a multizone
 time-of-flight sensor of the VL53L5CX class, the IMU a BMI088-class 6-axis unit, the
-encoders those of Dynamixel X-series servos. ``preset = "perfect"`` turns every
+encoders and the present current those of Dynamixel X-series servos (XM540-W270
+joints, XM430-W350 wheels). ``preset = "perfect"`` turns every
 noise, bias, dropout, quantisation and latency off (for comparison); the rate, the
 field of view and the range limits stay, they are what the sensor is.
 """
@@ -175,8 +176,50 @@ class EncoderSpec:
 
 
 @dataclass(frozen=True)
+class ServoSpec:
+    """The servos' Present Current as X-series servos report it (position and velocity:
+    :class:`EncoderSpec`).
+
+    The current is the actuator's torque over a torque constant (a linear model of the
+    datasheet's torque-current curve), plus Gaussian noise, quantised to the current
+    unit; the reported wheel torque is that current times the constant.
+
+    Attributes:
+        joint_torque_constant: joint servos' torque per ampere [N·m/A] (XM540-W270 at
+            12 V: 10.6 N·m / 4.4 A stall).
+        wheel_torque_constant: wheel servos' torque per ampere [N·m/A] (XM430-W350 at
+            12 V: 4.1 N·m / 2.3 A stall).
+        current_unit: the Present Current quantum [A] (2.69 mA; 0: not quantised).
+        current_noise_units: 1σ current noise [units of ``current_unit``] (needs
+            current_unit > 0).
+    """
+
+    joint_torque_constant: float = 2.41
+    wheel_torque_constant: float = 1.78
+    current_unit: float = 2.69e-3
+    current_noise_units: float = 2.0
+
+    def __post_init__(self) -> None:
+        _check_nonnegative("servo", self, ("current_unit", "current_noise_units"))
+        for n in ("joint_torque_constant", "wheel_torque_constant"):
+            v = getattr(self, n)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not (math.isfinite(v) and v > 0)
+            ):
+                raise SnakeshapeError(f"sensors.servo.{n} must be a finite number > 0, got {v!r}")
+
+    @property
+    def current_sigma(self) -> float:
+        """1σ current noise [A] (0 where the current is not quantised)."""
+        return self.current_noise_units * self.current_unit
+
+
+@dataclass(frozen=True)
 class SensorSpec:
-    """``[sensors]``: preset, seed and the parts ``[sensors.range]``, ``.imu``, ``.encoder``.
+    """``[sensors]``: preset, seed and the parts ``[sensors.range]``, ``.imu``, ``.encoder``,
+    ``.servo``.
 
     Attributes:
         preset: ``"datasheet"`` (the parts' own errors) or ``"perfect"`` (none).
@@ -184,6 +227,7 @@ class SensorSpec:
         range: the head's range sensor.
         imu: the head IMU.
         encoder: the servo encoders.
+        servo: the servos' present current.
     """
 
     preset: str = "datasheet"
@@ -191,6 +235,7 @@ class SensorSpec:
     range: RangeSensorSpec = field(default_factory=RangeSensorSpec)
     imu: ImuSpec = field(default_factory=ImuSpec)
     encoder: EncoderSpec = field(default_factory=EncoderSpec)
+    servo: ServoSpec = field(default_factory=ServoSpec)
 
     def __post_init__(self) -> None:
         if self.preset not in SENSOR_PRESETS:
@@ -208,7 +253,8 @@ class SensorSpec:
         imu = replace(self.imu, gyro_noise=0.0, gyro_bias_walk=0.0, gyro_bias_initial=0.0,
                       acc_noise=0.0, acc_bias_initial=0.0)  # fmt: skip
         enc = EncoderSpec(position_counts=0, velocity_unit=0.0, position_noise_counts=0.0)
-        return replace(self, range=rng, imu=imu, encoder=enc)
+        servo = replace(self.servo, current_unit=0.0, current_noise_units=0.0)
+        return replace(self, range=rng, imu=imu, encoder=enc, servo=servo)
 
     def without_range(self) -> SensorSpec:
         """The same sensors without the range sensor (the ``blind`` robot)."""

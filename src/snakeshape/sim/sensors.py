@@ -12,6 +12,8 @@ switching one sensor off does not change the others' noise):
   No orientation output: there is no magnetometer, hence no absolute yaw.
 * :class:`Encoders`: servo positions and speeds quantised as Dynamixel X-series
   servos report them, with position noise.
+* :class:`ServoCurrents`: the servos' present current, from the actuators' torques
+  through a torque constant, with noise, quantised as the X series reports it.
 
 The models and their defaults are in docs/sensing.md.
 """
@@ -25,7 +27,7 @@ import numpy as np
 
 from snakeshape.interface import RangeScan
 from snakeshape.kinematics.so3 import log_so3
-from snakeshape.sensing.spec import EncoderSpec, ImuSpec, RangeSensorSpec
+from snakeshape.sensing.spec import EncoderSpec, ImuSpec, RangeSensorSpec, ServoSpec
 from snakeshape.sim.model import TERRAIN_GROUP
 
 
@@ -290,4 +292,48 @@ class Encoders:
             np.rint(out, out=out)
             out *= self.dv
         out += 0.0
+        return out
+
+
+class ServoCurrents:
+    """Present Current of every servo from its actuator's torque (joints, then wheels).
+
+    ``I = round((τ / K_t + σ · N(0, 1)) / ΔI) · ΔI`` with ``K_t`` the joint or the wheel
+    servos' torque constant, ``ΔI = current_unit`` and ``σ = current_noise_units · ΔI``;
+    the torque a servo reports is ``K_t · I``. Signs are those of the joint angles and
+    wheel speeds (MuJoCo's actuator force along its joint).
+
+    Args:
+        spec: the servos (already resolved for its preset).
+        rng: this model's noise stream.
+        n_joints: joint servos (the first ``n_joints`` torques).
+        n_wheel_motors: wheel servos (the rest).
+    """
+
+    def __init__(self, spec: ServoSpec, rng: np.random.Generator, n_joints: int,
+                 n_wheel_motors: int):  # fmt: skip
+        self.spec = spec
+        self.rng = rng
+        m = n_joints + n_wheel_motors
+        self.torque_constant = _readonly(np.concatenate([
+            np.full(n_joints, spec.joint_torque_constant),
+            np.full(n_wheel_motors, spec.wheel_torque_constant),
+        ]))  # fmt: skip
+        self._inv_kt = 1.0 / self.torque_constant
+        self.di = spec.current_unit
+        self.sigma = spec.current_sigma
+        self._z = np.zeros(m)
+
+    def currents(self, torque: np.ndarray) -> np.ndarray:
+        """Measured currents [A] of the actuators' torques ``torque`` [N·m] (a new array)."""
+        out = np.multiply(torque, self._inv_kt)
+        if self.sigma:
+            self.rng.standard_normal(out=self._z)
+            self._z *= self.sigma
+            out += self._z
+        if self.di:
+            out *= 1.0 / self.di
+            np.rint(out, out=out)
+            out *= self.di
+        out += 0.0  # no -0.0
         return out

@@ -13,7 +13,7 @@ from snakeshape.interface import RangeScan, Reading, validate_command
 from snakeshape.kinematics.robot import RobotParams
 from snakeshape.sensing.spec import SensorSpec
 from snakeshape.sim.model import SimParams, build_mjcf
-from snakeshape.sim.sensors import Encoders, Imu, RangeSensor
+from snakeshape.sim.sensors import Encoders, Imu, RangeSensor, ServoCurrents
 from snakeshape.sim.terrain import Terrain
 
 
@@ -31,16 +31,20 @@ class MujocoRobot:
     """The robot in MuJoCo, driven through the same interface as hardware.
 
     :meth:`read` gives only what the real robot's sensors give (docs/sensing.md):
-    encoders, head IMU (no orientation), belly forces, wheel torques and the range
-    sensor's scans, each with its noise model (:mod:`snakeshape.sim.sensors`). The
-    exact state is ground truth for evaluation only (:meth:`true_head_pose`,
-    :meth:`head_rotation`, :meth:`joint_points`, :meth:`com`, :meth:`contact_masks`,
-    :meth:`true_imu`, ...); it never reaches a :class:`~snakeshape.interface.Reading`.
+    encoders, the servos' present currents (and the wheel torques they imply), head
+    IMU (no orientation), belly forces where the robot has belly sensors
+    (``robot.belly_sensors``; else None) and the range sensor's scans, each with its
+    noise model (:mod:`snakeshape.sim.sensors`). The exact state is ground truth for
+    evaluation only (:meth:`true_head_pose`, :meth:`head_rotation`,
+    :meth:`joint_points`, :meth:`com`, :meth:`contact_masks`, :meth:`true_imu`,
+    :meth:`true_belly_forces`, ...); it never reaches a
+    :class:`~snakeshape.interface.Reading`.
 
     Time is counted in physics steps: ``time = steps · timestep``. After each
     :meth:`advance` the kinematics (body poses, centre of mass) are recomputed for the
     final state, so the pose ground truth refers to the reading's time; contacts,
-    belly forces and wheel torques come from the last physics step, as MuJoCo leaves them.
+    belly forces and actuator torques (hence currents) come from the last physics step,
+    as MuJoCo leaves them.
 
     Args:
         robot: structural parameters.
@@ -149,7 +153,8 @@ class MujocoRobot:
             seed = self.sensors.seed if self.sensors.seed is not None else 0
         self.seed = int(seed)
         self.rng = np.random.default_rng(self.seed)
-        rng_range, rng_imu, rng_enc = self.rng.spawn(3)
+        # a fourth child leaves the first three streams as they were with three
+        rng_range, rng_imu, rng_enc, rng_cur = self.rng.spawn(4)
         self._dt = float(m.opt.timestep)
         self._step = 0  # physics steps since the model was built
         imu_site = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, "imu")
@@ -161,6 +166,9 @@ class MujocoRobot:
                                       self.substeps)  # fmt: skip
         self._imu = Imu(self.sensors.imu, rng_imu, self.substeps * self._dt, m.opt.gravity)
         self._enc = Encoders(self.sensors.encoder, rng_enc)
+        self._cur = ServoCurrents(self.sensors.servo, rng_cur, self._nj, 2 * n)
+        self._kt_wheel = self.sensors.servo.wheel_torque_constant
+        self._belly = robot.belly_sensors
         p, R = self._head_state()
         self._scan: RangeScan | None = None
         if self._range is not None:
@@ -194,16 +202,21 @@ class MujocoRobot:
         d, s, S = self.data, self.data.sensordata, self._sens
         enc, nj = self._enc, self._nj
         speeds = enc.speeds(d.qvel[self._vadr])
+        # actuators: servo1..servo{2n-1}, then motor1l, motor1r, ... (the ctrl order)
+        cur = self._cur.currents(d.actuator_force)
+        wheel_cur = cur[nj:].reshape(self._n, 2)
         return Reading(
             time=self._step * self._dt,
             joint_angles=enc.angles(d.qpos[self._qadr]),
             joint_speeds=speeds[:nj],
             wheel_speeds=speeds[nj:].reshape(self._n, 2),
-            wheel_torques=s[S["wt"]].reshape(self._n, 2).copy(),
+            wheel_torques=wheel_cur * self._kt_wheel,  # what the servo reports: K_t · I
             wheel_torque_limit=self.sim.wheel_torque,
-            belly_forces=s[S["belly"]].copy(),
+            belly_forces=s[S["belly"]].copy() if self._belly else None,
             imu_acc=acc,
             imu_gyro=gyro,
+            joint_currents=cur[:nj],
+            wheel_currents=wheel_cur,
             range_scan=self._scan,
         )
 
@@ -266,6 +279,16 @@ class MujocoRobot:
         """The noise- and bias-free IMU sample of the last period: (specific force (3,),
         angular rate (3,)) in the head frame (ground truth for evaluating an estimator)."""
         return self._imu.true_acc.copy(), self._imu.true_gyro.copy()
+
+    def true_belly_forces(self) -> np.ndarray:
+        """Normal force on each link's underside (2n,) [N] from the twin's touch sites,
+        with or without belly sensors: an evaluation label (logs, reports), not a reading."""
+        return self.data.sensordata[self._sens["belly"]]
+
+    def true_actuator_torques(self) -> np.ndarray:
+        """Each actuator's output torque (2n-1 joint servos, then 2n wheel motors) [N·m]:
+        what the servo currents are measured from (ground truth)."""
+        return self.data.actuator_force.copy()
 
     def imu_biases(self) -> tuple[np.ndarray, np.ndarray]:
         """The IMU's current (accelerometer, gyro) biases (ground truth)."""
