@@ -61,6 +61,7 @@ HARDWARE_BOUNDS: dict[str, Bound] = {
     "HardwareConfig.rx_margin_ms": _b(0.5, 100.0, "ms"),
     "HardwareConfig.usb_latency_ms": _b(0.0, 100.0, "ms"),
     "HardwareConfig.torque_constant": _b(0.01, 20.0, "N·m/A"),
+    "HardwareConfig.joint_torque_constant": _b(0.01, 20.0, "N·m/A"),
     "HardwareConfig.imu": Bound(choices=IMU_SOURCES),
     "HardwareConfig.imu_id": _b(0, 252),
     "HardwareConfig.joints": Bound(max_items=79),
@@ -191,7 +192,10 @@ class HardwareConfig:
         rx_margin_ms: added to the computed wire time of a sync read before it times out [ms].
         usb_latency_ms: the USB-serial adapter's latency (FTDI default 16 ms; 1 ms after
             setting its latency_timer); a ping, read or write waits twice this + 2 ms.
-        torque_constant: servo torque per ampere [N·m/A] for the wheel torques.
+        torque_constant: the wheel servos' torque per ampere [N·m/A] (the wheel torques
+            from their Present Current; XM430-W350 at 12 V: 4.1 N·m / 2.3 A = 1.78).
+        joint_torque_constant: the joint servos' torque per ampere [N·m/A]
+            (XM540-W270 at 12 V: 10.6 N·m / 4.4 A = 2.41; the emulator's joint currents).
         imu: ``"none"`` (imu_acc and imu_gyro read zeros; ``timing()["imu"]`` says so)
             or ``"bus"`` (a Protocol 2.0 IMU device at ``imu_id``: 6 int32 at address
             128, acceleration [mm/s²] then angular rate [mrad/s], head link frame).
@@ -212,6 +216,7 @@ class HardwareConfig:
     rx_margin_ms: float = 8.0
     usb_latency_ms: float = 16.0
     torque_constant: float = 1.78
+    joint_torque_constant: float = 2.41
     imu: str = "none"
     imu_id: int = 200
     joints: tuple[JointServo, ...] = ()
@@ -255,8 +260,14 @@ class HardwareConfig:
         ]
 
     def check(self, robot: RobotParams) -> None:
-        """Refuse a bus that does not fit ``robot``: counts, IDs, limits, register ranges."""
+        """Refuse a bus that does not fit ``robot``: counts, IDs, limits, register ranges,
+        belly sensors (the bus reads none)."""
         nj, nw = robot.n_joints, 2 * robot.n_wheels
+        if robot.belly_sensors:
+            raise ConfigError(
+                f"robot {robot.name} has belly_sensors = true, but the DYNAMIXEL bus reads "
+                "no belly sensors; allowed: belly_sensors = false"
+            )
         if len(self.joints) != nj:
             raise ConfigError(
                 f"hardware.joints lists {len(self.joints)} servos; robot {robot.name} has "

@@ -28,7 +28,10 @@ joint or wheel limp); ``physics="ideal"`` moves each joint to its goal at the pr
 velocity and each wheel to its goal speed (no MuJoCo; for fast checks). A host that
 stops sending does not stop the world: the wheels keep rolling until the watchdog
 stops them. When the process falls more than 0.2 s behind, it skips ahead (counted
-in ``stats()["physics_lag_skips"]``).
+in ``stats()["physics_lag_skips"]``). Present Current is the actuator's torque over
+the hardware file's torque constant (``joint_torque_constant`` for the joints,
+``torque_constant`` for the wheels: the constants the twin's own servo readings use),
+rounded to 2.69 mA and clipped to the Current Limit, without noise.
 
 Fault injection (``Emulator.silence``, ``hardware_error``, ``temperature``): a
 silent servo answers nothing; a hardware error sets Hardware_Error_Status, the
@@ -245,8 +248,21 @@ class IdealPhysics:
 class TwinPhysics:
     """The MuJoCo twin behind the servos (imported only here)."""
 
-    def __init__(self, robot: RobotParams, scenario: str | None = None) -> None:
+    def __init__(
+        self,
+        robot: RobotParams,
+        scenario: str | None = None,
+        torque_constants: tuple[float, float] | None = None,
+    ) -> None:
+        from snakeshape.sensing.spec import SensorSpec, ServoSpec
         from snakeshape.sim.twin import MujocoRobot
+
+        # the twin's own servo readings use the bus's torque constants (joints, wheels)
+        servo = ServoSpec()
+        if torque_constants is not None:
+            kj, kw = torque_constants
+            servo = ServoSpec(joint_torque_constant=kj, wheel_torque_constant=kw)
+        sensors = SensorSpec(servo=servo)
 
         if scenario is not None:
             from snakeshape.experiments.scenario import load_scenario
@@ -266,10 +282,11 @@ class TwinPhysics:
                 sc.initial_joint_angles,
                 CHUNK_S,
                 head_roll=sc.head_roll,
+                sensors=sensors,
             )
             settle = sc.settle
         else:
-            self.twin = MujocoRobot(robot, period=CHUNK_S)
+            self.twin = MujocoRobot(robot, period=CHUNK_S, sensors=sensors)
             settle = 0.3
         tw = self.twin
         m, d = tw.model, tw.data
@@ -353,7 +370,9 @@ class BusEmulator:
         self.wheels = [self.servos[s.id] for s in hw.wheels]
         self.imu = self.servos.get(hw.imu_id) if hw.imu == "bus" else None
         self.physics: TwinPhysics | IdealPhysics = (
-            TwinPhysics(self.robot, scenario) if physics == "twin" else IdealPhysics(self.robot)
+            TwinPhysics(self.robot, scenario, (hw.joint_torque_constant, hw.torque_constant))
+            if physics == "twin"
+            else IdealPhysics(self.robot)
         )
         self._clock = clock
         self.t0 = clock()
@@ -581,14 +600,14 @@ class BusEmulator:
     def _write_present(self) -> None:
         """Convert the physics state to register values (written lazily, when read)."""
         st = self.physics.state()
-        kt = self.hw.torque_constant
+        kt, ktj = self.hw.torque_constant, self.hw.joint_torque_constant
         jd, jz, jg, wd, wg = self._jdir, self._jzero, self._jgear, self._wdir, self._wgear
         dq = units.speed_to_velocity_units(st["dq"], jd, jg)
         wv = units.speed_to_velocity_units(st["w"], wd, wg)
         self._present = {
             "pos": units.angle_to_counts(st["q"], jd, jz, jg),
             "jvel": dq,
-            "jcur": units.current_to_units(units.torque_to_current(st["tau_j"], kt, jd, jg)),
+            "jcur": units.current_to_units(units.torque_to_current(st["tau_j"], ktj, jd, jg)),
             "jtraj": units.angle_to_counts(np.nan_to_num(self._jtraj), jd, jz, jg),
             "wvel": wv,
             "wcur": units.current_to_units(units.torque_to_current(st["tau_w"], kt, wd, wg)),

@@ -4,7 +4,10 @@ One control period on the bus::
 
     read():    Sync Read 126-135 (current, velocity, position) of all 35 servos
                (+ every ``monitor_every`` periods a Sync Read 144-146: voltage,
-               temperature; + one Read of the bus IMU when ``imu = "bus"``)
+               temperature; + one Read of the bus IMU when ``imu = "bus"``); the
+               Reading's currents are Present Current in the joint's or wheel's
+               sense, its wheel torques current × ``torque_constant`` × gear ratio,
+               its belly forces None (the bus has no belly sensors)
     send():    Sync Write 116 (Goal Position) to the joints, then
                Sync Write 104 (Goal Velocity) to the wheels
     advance(): sleep until the next period's tick; measure the lateness (jitter)
@@ -167,7 +170,7 @@ class DynamixelRobot:
         self._late_from = np.zeros(n_all, dtype=int)  # bus.late[id] when its misses began
         self._over = np.zeros(n_all, dtype=int)
         self._doubtful = np.zeros(n_all, dtype=int)  # read errors in a row (see _doubt)
-        self._last = np.zeros((n_all, 3))  # current [A], speed, angle (converted, signed)
+        self._last = np.zeros((n_all, 3))  # current, speed, angle (register units, signed)
         self._held: np.ndarray | None = None
         self.estopped = False
         self._e_stop_request: str | None = None  # set by request_e_stop (a signal handler)
@@ -447,7 +450,7 @@ class DynamixelRobot:
         cur = proto.from_bytes(d[0:2], True)
         vel = proto.from_bytes(d[2:6], True)
         pos = proto.from_bytes(d[6:10], True)
-        self._last[idx] = (units.units_to_current(cur), vel, pos)
+        self._last[idx] = (cur, vel, pos)
 
     def _reading(self, t: float) -> Reading:
         nj, n = len(self.joint_ids), self.robot.n_wheels
@@ -455,7 +458,9 @@ class DynamixelRobot:
         q = units.counts_to_angle(last[:nj, 2], self._jdir, self._jzero, self._jgear)
         dq = units.velocity_units_to_speed(last[:nj, 1], self._jdir, self._jgear)
         ws = units.velocity_units_to_speed(last[nj:, 1], self._wdir, self._wgear)
-        wt = units.current_to_torque(last[nj:, 0], self.hw.torque_constant, self._wdir, self._wgear)
+        jc = units.units_to_current(last[:nj, 0], self._jdir)  # in the joint's sense
+        wc = units.units_to_current(last[nj:, 0], self._wdir)
+        wt = units.current_to_torque(wc, self.hw.torque_constant, 1, self._wgear)
         return Reading(
             time=t - self._t0,
             joint_angles=np.asarray(q, dtype=float),
@@ -463,9 +468,11 @@ class DynamixelRobot:
             wheel_speeds=np.asarray(ws, dtype=float).reshape(n, 2),
             wheel_torques=np.asarray(wt, dtype=float).reshape(n, 2),
             wheel_torque_limit=self.wheel_torque_limit,
-            belly_forces=np.zeros(2 * n),
+            belly_forces=None,  # the bus reads no belly sensors (HardwareConfig.check)
             imu_acc=self._imu[0].copy(),
             imu_gyro=self._imu[1].copy(),
+            joint_currents=np.asarray(jc, dtype=float),
+            wheel_currents=np.asarray(wc, dtype=float).reshape(n, 2),
         )
 
     def _hardware_alert(self, dxl_id: int) -> None:
@@ -494,7 +501,7 @@ class DynamixelRobot:
             raise self._fault(dxl_id, f"unreliable readings ({why}; {n} in a row)")
 
     def _check_current(self) -> None:
-        amps = np.abs(self._last[:, 0])
+        amps = np.abs(units.units_to_current(self._last[:, 0]))
         at = amps >= self._ilim * 0.999
         self._over = np.where(at, self._over + 1, 0)
         limit_periods = max(1, int(np.ceil(self.hw.overcurrent_time / self.period - 1e-9)))
@@ -735,6 +742,11 @@ def open_for_scenario(
     from snakeshape.hardware.config import load_hardware
 
     spec = load_hardware(hardware) if isinstance(hardware, str) else hardware
+    if scenario.robot.belly_sensors and not spec.robot.belly_sensors:
+        raise ConfigError(
+            f"scenario {scenario.name} needs belly sensors (robot.belly_sensors = true); "
+            "the DYNAMIXEL bus reads none"
+        )
     if scenario.robot != spec.robot:
         raise ConfigError(
             f"scenario {scenario.name} is for robot {scenario.robot.name}; the hardware "

@@ -7,7 +7,9 @@ One place for every conversion, each with its inverse:
   robot's zero angle, 2048 at the middle of the range).
 * velocity (Goal/Present Velocity, Profile Velocity, Velocity Limit): 0.229 rpm per unit.
 * profile acceleration: 214.577 rev/min² per unit.
-* current (Goal/Present Current, Current Limit): 2.69 mA per unit.
+* current (Goal/Present Current, Current Limit): 2.69 mA per unit (XM430-W350 and
+  XM540-W270 alike); ``amps = direction · 2.69 mA · units`` in the joint's (or the
+  wheel's) sign convention.
 * torque: ``τ = direction · gear_ratio · k_t · I`` at the joint or wheel, with the
   servo's torque constant ``k_t`` [N·m/A] (the X series' torque is close to linear in
   the current below stall; the configuration states the constant it uses).
@@ -83,14 +85,16 @@ def units_to_acceleration(units, gear_ratio=1.0):
     return float(out) if np.ndim(out) == 0 else out
 
 
-def current_to_units(amps):
-    """Current [A] to Goal Current / Current Limit units (2.69 mA, rounded)."""
-    return _round(np.asarray(amps, dtype=float) / CURRENT_UNIT_A)
+def current_to_units(amps, direction=1):
+    """Current [A] to Goal Current / Present Current / Current Limit units (2.69 mA,
+    rounded); ``direction`` turns a current in the joint's sense into the servo's."""
+    return _round(np.multiply(direction, amps) / CURRENT_UNIT_A)
 
 
-def units_to_current(units):
-    """Present Current units to amperes."""
-    out = np.asarray(units, dtype=float) * CURRENT_UNIT_A
+def units_to_current(units, direction=1):
+    """Present Current units to amperes (in the joint's or wheel's sense with its
+    ``direction``; the servo's own with the default 1)."""
+    out = np.multiply(direction, np.asarray(units, dtype=float)) * CURRENT_UNIT_A
     return float(out) if np.ndim(out) == 0 else out
 
 
