@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,11 +9,15 @@ from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
 
 
-def _reading(belly=None, torques=0.0, t=0.0):
-    return Reading(t, np.zeros(17), np.zeros(17), np.zeros((9, 2)),
-                   np.full((9, 2), torques), 1.0,
-                   np.zeros(18) if belly is None else np.asarray(belly, float),
-                   np.array([0.0, 0.0, 9.81]), np.zeros(3))  # fmt: skip
+def _reading(belly=None, torques=0.0, t=0.0, sensors=True):
+    """A reading; ``sensors=False``: a robot without belly sensors (belly_forces None)."""
+    forces = None if not sensors else np.zeros(18) if belly is None else np.asarray(belly, float)
+    return Reading(time=t, joint_angles=np.zeros(17), joint_speeds=np.zeros(17),
+                   wheel_speeds=np.zeros((9, 2)), wheel_torques=np.full((9, 2), torques),
+                   wheel_torque_limit=1.0, belly_forces=forces,
+                   imu_acc=np.array([0.0, 0.0, 9.81]), imu_gyro=np.zeros(3),
+                   joint_currents=np.zeros(17),
+                   wheel_currents=np.full((9, 2), torques / 1.78))  # fmt: skip
 
 
 def test_exp41_load_is_between_wheels_4_and_5():
@@ -72,24 +77,57 @@ def test_bad_rule():
         StuckRule(progress_ratio=1.5)
 
 
-def test_detects_stuck_initial_in_the_twin():
-    """Recorded signals: the twin's Exp. 4.1 start triggers the rule at the right place."""
+def _stuck_initial_reports(belly_sensors: bool) -> tuple[list, Reading]:
+    """The detector's reports over 3 s of pushing at the twin's Exp. 4.1 start, and the
+    last reading."""
     from snakeshape.control.controller import SnakeController
     from snakeshape.experiments.scenario import load_scenario
     from snakeshape.sim.twin import MujocoRobot
 
     sc = load_scenario("stuck-initial")
-    tw = MujocoRobot(sc.robot, sc.sim, sc.terrain, sc.head_position)
+    robot = replace(sc.robot, belly_sensors=belly_sensors)
+    tw = MujocoRobot(robot, sc.sim, sc.terrain, sc.head_position)
     tw.settle(1.0)
-    ctl = SnakeController(sc.robot)
+    ctl = SnakeController(robot)
     det = StuckDetector()
     x0 = tw.joint_points()[0, 0]
-    report = None
+    reports = []
     for k in range(1, 61):
         cmd = ctl.step(tw.read().joint_angles, 0.05)
         tw.send(cmd.joint_targets, cmd.wheel_speeds)
         tw.advance()
         roll = float(tw.roll_angles()[0])  # the detector's rule, fed the true pose here
-        report = det.update(0.0025 * k, tw.joint_points()[0, 0] - x0, tw.read(), roll) or report
-    assert report is not None and len(report.points) == 1
-    assert (report.points[0].front_wheel, report.points[0].rear_wheel) == (4, 5)
+        rep = det.update(0.0025 * k, tw.joint_points()[0, 0] - x0, tw.read(), roll)
+        if rep is not None:
+            reports.append(rep)
+    return reports, tw.read()
+
+
+def test_detects_stuck_initial_in_the_twin():
+    """Recorded signals: the twin's Exp. 4.1 start triggers the rule at the right place
+    (a robot with belly sensors: the stuck point's location needs them)."""
+    reports, _ = _stuck_initial_reports(True)
+    assert reports and len(reports[-1].points) == 1
+    assert (reports[-1].points[0].front_wheel, reports[-1].points[0].rear_wheel) == (4, 5)
+
+
+def test_stuck_initial_without_belly_sensors_is_not_seen_by_the_rule():
+    """The paper's robot (no belly sensors) on Exp. 4.1's box: the wheels spin freely
+    (far below saturation), so the rule, left with no progress and saturation, reports
+    nothing; the load shows in the servo currents instead (pitch joints 8 and 10, either
+    side of the loaded links 9-10, carry the most)."""
+    reports, r = _stuck_initial_reports(False)
+    assert reports == [] and r.belly_forces is None
+    assert float(np.max(np.abs(r.wheel_torques[:8]))) < 0.1 * r.wheel_torque_limit
+    assert set(np.argsort(-np.abs(r.joint_currents))[:2]) == {7, 9}
+
+
+def test_locate_stuck_points_refuses_a_robot_without_belly_sensors():
+    with pytest.raises(SnakeshapeError, match="belly forces"):
+        locate_stuck_points(None, 4.0)  # type: ignore[arg-type]
+    det = StuckDetector(period=0.05)
+    det.update(0.0, 0.0, _reading(sensors=False), 0.0)
+    out = None
+    for k in range(1, 41):  # pushing, no progress, no saturation: no cause seen
+        out = det.update(0.0025 * k, 0.0, _reading(sensors=False), 0.0) or out
+    assert out is None

@@ -15,6 +15,11 @@ The stuck points are the clusters of adjacent links with underside force above
 (wheel 0 is the head's dummy wheel), so Exp. 4.1's load on links 9-10 reads
 "between the 4th and 5th wheels". Measured travel comes from the robot's pose
 estimate (:mod:`snakeshape.estimation`), the roll from its attitude.
+
+A robot without belly sensors (``Reading.belly_forces`` None, as the T² Snake-3.1)
+has only the wheels for the cause in 2: the rule is no progress and wheel
+saturation, and a report carries no stuck points (stuck, location unknown); its
+callers decide what to do without a location.
 """
 
 from __future__ import annotations
@@ -71,7 +76,9 @@ class StuckReport(NamedTuple):
 
 
 def locate_stuck_points(belly_forces: np.ndarray, threshold: float) -> tuple[StuckPoint, ...]:
-    """Clusters of adjacent loaded links, strongest first."""
+    """Clusters of adjacent loaded links, strongest first (needs belly forces)."""
+    if belly_forces is None:
+        raise SnakeshapeError("locate_stuck_points needs belly forces; this robot has none")
     f = np.asarray(belly_forces, dtype=float)
     loaded = np.flatnonzero(f > threshold) + 1  # 1-based link numbers
     clusters: list[list[int]] = []
@@ -119,7 +126,8 @@ class StuckDetector:
         self, commanded: float, measured: float, reading: Reading, roll: float
     ) -> StuckReport | None:
         """Feed cumulative commanded and measured (estimated) travel [m] and the head's
-        estimated roll [rad]; returns a report when stuck."""
+        estimated roll [rad]; returns a report when stuck (without stuck points when
+        the reading has no belly forces)."""
         r = self.rule
         self._cmd.append(commanded)
         self._meas.append(measured)
@@ -135,7 +143,9 @@ class StuckDetector:
             return None
         tq = np.abs(np.asarray(reading.wheel_torques)) / max(reading.wheel_torque_limit, 1e-9)
         sat = float(np.mean(tq >= r.saturation_level))
-        points = locate_stuck_points(reading.belly_forces, r.belly_force)
+        belly = reading.belly_forces
+        # without belly sensors: the wheels' saturation alone, no location
+        points = () if belly is None else locate_stuck_points(belly, r.belly_force)
         if not points and sat < r.saturation_fraction:
             return None
         return StuckReport(reading.time, points, float(ratio), sat, False)

@@ -543,7 +543,8 @@ class ConsoleApp:
                 self.scene.update_map(f.ground)
         self._frames += 1
         self._t.append(f.t)
-        self._belly.append(float(np.sum(f.reading.belly_forces)))
+        fb = f.reading.belly_forces
+        self._belly.append(math.nan if fb is None else float(np.sum(fb)))
         self._dc.append(f.d_c)
 
     def _publish_status(self) -> None:
@@ -555,13 +556,19 @@ class ConsoleApp:
             if st.ended:
                 state = f"ended ({st.ended})" + ("; Reset starts a new run" if st.ended not in (
                     "reset", "quit") else "")  # fmt: skip
-            belly = float(np.sum(st.reading.belly_forces)) if st.reading is not None else math.nan
+            rb = st.reading.belly_forces if st.reading is not None else None
+            if st.reading is None:
+                belly = "belly force – N"
+            elif rb is None:
+                belly = "no belly sensors"
+            else:
+                belly = f"belly force {float(np.sum(rb)):.1f} N"
             stop = "**E-STOP** (Release to drive again) · " if st.estopped else ""
             self.status_md.content = (
                 f"{stop}**t = {st.t:.2f} s** · real-time factor {st.real_time_factor:.2f} "
                 f"(speed {st.speed:g}×) · {state}\n\n"
                 f"mode: **{mode}** · operator: **{op}** · phase: {st.label}\n\n"
-                f"stuck detector: **{st.detector}** · belly force {belly:.1f} N\n\n"
+                f"stuck detector: **{st.detector}** · {belly}\n\n"
                 f"{self._knowledge_line(st)}\n\n"
                 f"log: `{self.session.out}/log.csv`"
             )

@@ -49,7 +49,7 @@ from snakeshape.autonomy.stuck import StuckDetector, StuckReport, StuckRule
 from snakeshape.autonomy.travel import HeadTravel
 from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.control.local_control import LocalSettings
-from snakeshape.drivers.field import FieldSupervisor
+from snakeshape.drivers.field import FieldSupervisor, link_contacts
 from snakeshape.drivers.settings import AutonomySettings
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
@@ -203,7 +203,8 @@ def support_check(
 
     Wheels: the lowest point of each wheel disc of the believed body within
     ``wheel_contact_tolerance`` of the height map (or over ground the map does not
-    know); links: belly force above ``belly_contact_force``; the end wheels reach the
+    know); links: belly force above ``belly_contact_force`` (none without belly
+    sensors, :func:`~snakeshape.drivers.field.link_contacts`); the end wheels reach the
     ground within ``planner.end_wheel_reach``; the head's attitude from the pose estimate.
     """
     # the rule of drivers.field.estimate_contacts, with one look-up of the map for both
@@ -214,7 +215,7 @@ def support_check(
         unknown = np.isnan(h)
         wheel = (above < settings.wheel_contact_tolerance) | unknown
         reach = (above < settings.planner.end_wheel_reach) | unknown
-    link = np.asarray(reading.belly_forces, dtype=float) > settings.belly_contact_force
+    link = link_contacts(robot, reading.belly_forces, settings.belly_contact_force)
     return SupportCheck(wheel, link, quat_from_matrix(belief.pose.rotation), reach)
 
 
@@ -389,7 +390,10 @@ class ConsoleDriver:
         if rep is not None:
             self.report = rep
             if not self._stuck_now:
-                where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points) or "?"
+                where = (
+                    ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points)
+                    or "location unknown"  # no belly sensors: stuck, not located
+                )
                 kind = EventKind.TIPPED if rep.tipped_over else EventKind.STUCK
                 self.events.append(Event(t, kind, "" if rep.tipped_over else where))
             self._stuck_now = True

@@ -181,9 +181,12 @@ class RecoveryDesk:
 
     def stuck_points(self, report_points: tuple[StuckPoint, ...], reading: Reading,
                      belly_force: float) -> tuple[StuckPoint, ...]:  # fmt: skip
-        """The detector's stuck points, or the loaded links of this reading."""
+        """The detector's stuck points, or the loaded links of this reading (none on a
+        robot without belly sensors: the location is unknown)."""
         if report_points:
             return report_points
+        if reading.belly_forces is None:
+            return ()
         return locate_stuck_points(reading.belly_forces, belly_force)
 
     def suggest(
@@ -198,6 +201,11 @@ class RecoveryDesk:
         World-up from the pose estimate; ``support``: the contacts now (the planner's
         static stability check, as in the field supervisor)."""
         if not points:
+            if reading.belly_forces is None:
+                raise SnakeshapeError(
+                    "suggest: the stuck point's location is unknown (no belly sensors); "
+                    "choose the wheels by hand"
+                )
             raise SnakeshapeError("suggest: no stuck point detected (no link carries load)")
         psi = measured_shape(self.robot, reading)
         up = belief.pose.up  # world up in the head frame, as the robot believes it

@@ -129,9 +129,15 @@ class RunRecord:
         r = self.scenario.robot
         nj, n = r.n_joints, r.n_wheels
         z = np.zeros((n, 2))
+        # the logged belly forces: a reading's or, without belly sensors, the twin's
+        # label (a replay is evaluation); NaN (hardware without them): none
+        belly = d[i["belly1"] : i["belly1"] + 2 * n]
         return Reading(
-            float(d[i["t"]]), np.nan_to_num(d[i["psi1"] : i["psi1"] + nj]), np.zeros(nj), z, z,
-            1.0, np.nan_to_num(d[i["belly1"] : i["belly1"] + 2 * n]), np.zeros(3), np.zeros(3),
+            time=float(d[i["t"]]), joint_angles=np.nan_to_num(d[i["psi1"] : i["psi1"] + nj]),
+            joint_speeds=np.zeros(nj), wheel_speeds=z, wheel_torques=z, wheel_torque_limit=1.0,
+            belly_forces=np.nan_to_num(belly) if np.isfinite(belly).any() else None,
+            imu_acc=np.zeros(3), imu_gyro=np.zeros(3), joint_currents=np.zeros(nj),
+            wheel_currents=z,
         )  # fmt: skip
 
     def head_pose(self, row: int) -> tuple[np.ndarray, np.ndarray]:

@@ -279,13 +279,14 @@ class TwinScene:
     def update(
         self,
         body: BodyPose,
-        belly_forces: np.ndarray,
+        belly_forces: np.ndarray | None,
         part: DeformingPart | None,
         report: StuckReport | None = None,
         target_world: np.ndarray | None = None,
     ) -> BodyPose:
         """Show the robot as ``body`` (the believed body); colour ``part`` and the links
-        loaded by ``belly_forces``; label ``report``'s stuck points."""
+        loaded by ``belly_forces`` (none marked without belly sensors: None); label
+        ``report``'s stuck points."""
         pose = body
         self.pose = pose
         centres, wxyz = link_poses(self.robot, pose)
@@ -293,8 +294,8 @@ class TwinScene:
         if part is not None:
             for k in part_links(part):
                 colors[k - 1] = PART
-        belly = np.asarray(belly_forces, dtype=float)
-        colors[belly > self.belly_force] = LOADED
+        if belly_forces is not None:
+            colors[np.asarray(belly_forces, dtype=float) > self.belly_force] = LOADED
         self.links.batched_positions = centres
         self.links.batched_wxyzs = wxyz
         self.links.batched_colors = colors

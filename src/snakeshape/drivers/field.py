@@ -21,9 +21,9 @@ tells it: once per period a :class:`~snakeshape.knowledge.Belief` (the pose
 estimate, the body placed by forward kinematics at it, the height map), and the
 reading itself. Every decision of the period reads that one belief. It estimates
 which wheels and link undersides touch the ground (links: belly force above
-``belly_contact_force``; wheels: the lowest point of each wheel disc of the
-believed body within ``wheel_contact_tolerance`` of the height map, or over
-ground the map does not know), the
+``belly_contact_force``, none on a robot without belly sensors; wheels: the lowest
+point of each wheel disc of the believed body within ``wheel_contact_tolerance`` of
+the height map, or over ground the map does not know), the
 static stability margin over them (:mod:`snakeshape.autonomy.stability`) and the
 body-wide roll, and keeps the last seconds in a
 :class:`~snakeshape.autonomy.tipover.TipoverHistory`. When the body-wide roll
@@ -78,6 +78,7 @@ __all__ = [
     "check_method",
     "classify_failure",
     "estimate_contacts",
+    "link_contacts",
 ]
 
 
@@ -99,11 +100,24 @@ class Episode:
     t: float
 
 
+def link_contacts(robot: RobotParams, belly_forces: np.ndarray | None,
+                  belly_force: float) -> np.ndarray:  # fmt: skip
+    """Which links' undersides touch (2n,): belly force above ``belly_force``.
+
+    Without belly sensors (``belly_forces`` None) no link counts as touching: the
+    support is the wheels' alone, the smaller polygon, so a stability margin over it
+    errs on the safe side.
+    """
+    if belly_forces is None:
+        return np.zeros(robot.n_links, dtype=bool)
+    return np.asarray(belly_forces, dtype=float) > belly_force
+
+
 def estimate_contacts(
     robot: RobotParams,
     ground: HeightMap,
     pose: BodyPose,
-    belly_forces: np.ndarray,
+    belly_forces: np.ndarray | None,
     tolerance: float,
     belly_force: float,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -112,13 +126,13 @@ def estimate_contacts(
     A wheel touches when the lowest point of its disc (the believed body) is less
     than ``tolerance`` above the height map under it (below it: pressed against a
     prism's side), or where the map does not know the ground (the body drove there);
-    a link when its underside force exceeds ``belly_force``.
+    a link as :func:`link_contacts` says (none without belly sensors).
     """
     low = wheel_ground_points(robot, pose)
     h = np.asarray(ground.heights(low[..., 0], low[..., 1]), dtype=float)
     with np.errstate(invalid="ignore"):
         wheel = ((low[..., 2] - h) < tolerance) | np.isnan(h)
-    return wheel, np.asarray(belly_forces, dtype=float) > belly_force
+    return wheel, link_contacts(robot, belly_forces, belly_force)
 
 
 def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> Cause:
@@ -235,7 +249,8 @@ class FieldSupervisor:
             "tipover_events": [dict(x) for x in self.tipovers],
             "margin_min_m": None if not math.isfinite(self.margin_min) else self.margin_min,
             "body_roll_max_deg": math.degrees(self.roll_max),
-            "contact_estimate": "wheels: believed body + height map; links: belly force",
+            "contact_estimate": "wheels: believed body + height map; links: "
+            + ("belly force" if self.robot.belly_sensors else "none (no belly sensors)"),
             "knowledge": self.knowledge.summary(),
         }
 
@@ -414,7 +429,10 @@ class FieldSupervisor:
     ) -> None:
         """Handle a detector report: end the run, start a recovery, or keep driving."""
         s = self.settings  # tip-overs never reach here: decide() judges them first
-        where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points) or "?"
+        where = (
+            ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in rep.points)
+            or "location unknown"  # no belly sensors: stuck, not located
+        )
         self.events.append(Event(t, EventKind.STUCK, where))
         prev = self.episodes[-1] if self.episodes else None
         plan = None

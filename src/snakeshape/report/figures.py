@@ -164,7 +164,10 @@ class Timeline:
 def describe_event(kind: str, detail: str, recovery: int | None) -> str:
     """One event in words; recoveries carry their consecutive number."""
     if kind == "stuck":
-        return f"stuck at wheels {detail}" if detail else "stuck"
+        if not detail:
+            return "stuck"
+        # "4-5, 7-8"; or a robot without belly sensors: "location unknown"
+        return f"stuck at wheels {detail}" if detail[0].isdigit() else f"stuck ({detail})"
     if kind == "recover":
         part = f": wheels {detail}" if detail else ""
         return f"recovery {recovery}{part}"

@@ -284,7 +284,8 @@ def _events_html(m: RunMetrics) -> str:
                 f"{e.t:.2f}",
                 ", ".join(
                     f"wheels {p.front_wheel}-{p.rear_wheel} ({p.force_N:.0f} N)" for p in e.points
-                ),
+                )
+                or "location unknown",
                 f"{e.progress_ratio:.0%}",
                 e.plan or "no feasible plan",
             )
