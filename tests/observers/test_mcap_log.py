@@ -30,15 +30,17 @@ ROBOT = preset_robot("t2-snake-3.1")
 PERIOD = 0.05
 PER_PERIOD = [
     "/joint_states", "/wheel_states", "/joint_command", "/wheel_command", "/imu",
-    "/belly_forces", "/head_command",
+    "/belly_forces", "/joint_currents", "/wheel_currents", "/head_command",
 ]  # fmt: skip
 
 
 class FakeRobot:
     """Servos reach their targets in one period; every reading is kept in ``readings``."""
 
-    def __init__(self, truth: bool = False, fail_at: int | None = None, scan_every: int = 0):
+    def __init__(self, truth: bool = False, fail_at: int | None = None, scan_every: int = 0,
+                 belly: bool = True):  # fmt: skip
         self.robot, self.period = ROBOT, PERIOD
+        self.belly = belly
         self.k = 0
         self.q = np.zeros(ROBOT.n_joints)
         self.w = np.zeros((ROBOT.n_wheels, 2))
@@ -54,9 +56,13 @@ class FakeRobot:
             dirs = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
             scan = RangeScan(k * PERIOD, np.zeros(3), dirs, np.array([1.0, math.nan, 2.0]))
         r = Reading(
-            k * PERIOD, self.q + 0.001 * k, np.full(ROBOT.n_joints, 0.1 * k), self.w.copy(),
-            np.full((n, 2), 0.01 * k), 1.0, np.arange(2.0 * n) + k, np.array([0.0, 0.0, 9.81]),
-            np.array([0.0, 0.0, 0.01 * k]), scan,
+            time=k * PERIOD, joint_angles=self.q + 0.001 * k,
+            joint_speeds=np.full(ROBOT.n_joints, 0.1 * k), wheel_speeds=self.w.copy(),
+            wheel_torques=np.full((n, 2), 0.01 * k), wheel_torque_limit=1.0,
+            belly_forces=None if not self.belly else np.arange(2.0 * n) + k,
+            imu_acc=np.array([0.0, 0.0, 9.81]), imu_gyro=np.array([0.0, 0.0, 0.01 * k]),
+            joint_currents=np.full(ROBOT.n_joints, 0.002 * k) - 0.01,
+            wheel_currents=np.full((n, 2), 0.01 * k / 1.78), range_scan=scan,
         )  # fmt: skip
         self.readings.append(r)
         return r
@@ -109,7 +115,9 @@ class _Belief:
 
 
 def _run(tmp_path: Path, steps: int = 30, **kw) -> tuple[Path, FakeRobot]:
-    robot = FakeRobot(**{k: v for k, v in kw.items() if k in ("truth", "fail_at", "scan_every")})
+    robot = FakeRobot(
+        **{k: v for k, v in kw.items() if k in ("truth", "fail_at", "scan_every", "belly")}
+    )
     driver = FakeDriver(steps, **{k: v for k, v in kw.items() if k in ("belief", "interrupt_at")})
     log = McapLog(tmp_path, ROBOT)
     run_loop(robot, SnakeController(ROBOT, PERIOD), driver, [log])
@@ -142,7 +150,7 @@ def test_channels_schemas_and_counts(tmp_path):
     s = _summary(path)
     assert s is not None and s.statistics is not None and s.chunk_indexes
     topics = {c.topic: c for c in s.channels.values()}
-    assert set(topics) == set(TOPICS) - {"/range_scan/points"}
+    assert set(topics) == set(TOPICS) - {"/range_scan/points", "/ground_truth/belly_forces"}
     for topic, ch in topics.items():
         schema = s.schemas[ch.schema_id]
         assert ch.message_encoding == "cdr" and schema.encoding == "ros2msg"
@@ -194,6 +202,18 @@ def test_imu_commands_mode_and_events(tmp_path):
     assert len(jc.position) == 17 and list(jc.velocity) == []
     _, belly = _decoded(path, "/belly_forces")[0]
     np.testing.assert_array_equal(belly.data, robot.readings[1].belly_forces)
+
+
+def test_servo_currents_and_a_robot_without_belly_sensors(tmp_path):
+    path, robot = _run(tmp_path, belly=False)
+    _, jc = _decoded(path, "/joint_currents")[4]
+    assert jc.layout.dim[0].label == "joint" and jc.layout.dim[0].size == 17
+    np.testing.assert_array_equal(jc.data, robot.readings[5].joint_currents)
+    _, wc = _decoded(path, "/wheel_currents")[4]
+    np.testing.assert_array_equal(wc.data, robot.readings[5].wheel_currents.ravel())
+    topics = {c.topic for c in _summary(path).channels.values()}
+    assert "/belly_forces" not in topics  # not measured: no message, not zeros
+    assert "/ground_truth/belly_forces" not in topics  # and no simulator to label it
 
 
 def test_pose_estimate_and_ground_truth(tmp_path):

@@ -11,6 +11,11 @@ hold the driver's pose estimate (NaN for a driver without one) and ``pose_error_
 distance between the estimated and the true head point. Progress (``head_distance_m``)
 is measured on the true pose where there is one, else on the driver's estimate, else
 (a scripted run on hardware) on the log's own odometry estimate (blind, flat ground).
+The belly columns (``belly_force_N``, ``belly1..``) hold the reading's belly forces on
+a robot with belly sensors; without them the twin's ground truth
+(:meth:`~snakeshape.interface.GroundTruth.true_belly_forces`: an evaluation label,
+never a reading), else NaN. ``joint_current*`` and ``wheel_current*`` are the servos'
+present currents [A] as the reading gives them.
 """
 
 from __future__ import annotations
@@ -59,6 +64,8 @@ def log_columns(robot: RobotParams) -> list[str]:
         + [f"wheel_speed{j}{s}" for j in range(1, n + 1) for s in "lr"]
         + [f"wheel_torque{j}{s}" for j in range(1, n + 1) for s in "lr"]
         + [f"belly{k}" for k in range(1, 2 * n + 1)]
+        + [f"joint_current{j}" for j in range(1, nj + 1)]
+        + [f"wheel_current{j}{s}" for j in range(1, n + 1) for s in "lr"]
     )  # fmt: skip
 
 
@@ -91,6 +98,8 @@ class PeriodLog:
         self._sl_ws = slice(i["wheel_speed1l"], i["wheel_speed1l"] + 2 * n)
         self._sl_wt = slice(i["wheel_torque1l"], i["wheel_torque1l"] + 2 * n)
         self._sl_b = slice(i["belly1"], i["belly1"] + 2 * n)
+        self._sl_jc = slice(i["joint_current1"], i["joint_current1"] + nj)
+        self._sl_wi = slice(i["wheel_current1l"], i["wheel_current1l"] + 2 * n)
         self._sl_truth = [i[c] for c in ("com_x", "com_y", "com_z", "tail_x", "obstacle_force_N",
                                          "roll_max_deg")]  # fmt: skip
         if max_steps < 1:
@@ -185,7 +194,15 @@ class PeriodLog:
             r[i["roll_max_deg"]] = math.degrees(float(np.max(np.abs(tr.roll_angles()))))
         else:
             r[self._sl_truth] = math.nan
-        r[i["belly_force_N"]] = float(np.sum(reading.belly_forces))
+        belly = reading.belly_forces
+        if belly is None and tr is not None:  # no belly sensors: the twin's label
+            belly = tr.true_belly_forces()
+        if belly is None:
+            r[i["belly_force_N"]] = math.nan
+            r[self._sl_b] = math.nan
+        else:
+            r[i["belly_force_N"]] = float(np.add.reduce(belly))
+            r[self._sl_b] = belly
         info = cmd.local
         if info is not None:
             r[self._sl_e] = info.error
@@ -200,7 +217,8 @@ class PeriodLog:
         r[self._sl_wc] = cmd.wheel_speeds.ravel()
         r[self._sl_ws] = reading.wheel_speeds.ravel()
         r[self._sl_wt] = reading.wheel_torques.ravel()
-        r[self._sl_b] = reading.belly_forces
+        r[self._sl_jc] = reading.joint_currents
+        r[self._sl_wi] = reading.wheel_currents.ravel()
         if truth and hp is not None:
             self._prev_true = np.array(hp, dtype=float)
         self.emit(k, r)

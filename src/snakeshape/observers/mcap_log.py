@@ -133,12 +133,18 @@ TOPICS: dict[str, tuple[str, str]] = {
     "/wheel_command": ("sensor_msgs/msg/JointState", "commanded wheel motor speeds"),
     "/imu": ("sensor_msgs/msg/Imu", "head gyro and accelerometer (no orientation)"),
     "/belly_forces": ("std_msgs/msg/Float64MultiArray", "normal force under each link [N]"),
+    "/joint_currents": ("std_msgs/msg/Float64MultiArray", "joint servos' present current [A]"),
+    "/wheel_currents": ("std_msgs/msg/Float64MultiArray", "wheel servos' present current [A]"),
     "/head_command": ("std_msgs/msg/Float64MultiArray", "v_c, kappa_y, kappa_p, roll"),
     "/mode": ("std_msgs/msg/String", "the driver's label, when it changes"),
     "/controller_mode": ("std_msgs/msg/String", "shape_shift or local, when it changes"),
     "/events": ("std_msgs/msg/String", "the driver's events"),
     "/pose_estimate": ("geometry_msgs/msg/PoseWithCovarianceStamped", "the driver's belief"),
     "/ground_truth/pose": ("geometry_msgs/msg/PoseStamped", "the simulator's head pose"),
+    "/ground_truth/belly_forces": (
+        "std_msgs/msg/Float64MultiArray",
+        "the simulator's normal force under each link [N]",
+    ),
     "/range_scan/points": ("sensor_msgs/msg/PointCloud2", "range returns in the head frame"),
 }
 
@@ -274,6 +280,7 @@ class McapLog:
         self._mode: str | None = None
         self._n_events = 0
         self._truth_pose: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
+        self._truth_belly: Callable[[], np.ndarray] | None = None
         self._closed = False
 
     # -- observer protocol
@@ -282,6 +289,8 @@ class McapLog:
         self.period = float(robot.period)
         truth = getattr(robot, "true_head_pose", None)
         self._truth_pose = truth if callable(truth) else None
+        belly = getattr(robot, "true_belly_forces", None)
+        self._truth_belly = belly if callable(belly) else None
         try:
             self._file = self.path.open("wb")
         except OSError as exc:
@@ -344,8 +353,12 @@ class McapLog:
             },
             ns,
         )
-        belly = _floats(reading.belly_forces)
-        w("/belly_forces", {"layout": _layout("link", len(belly)), "data": belly}, ns)
+        if reading.belly_forces is not None:  # a robot without belly sensors: none
+            belly = _floats(reading.belly_forces)
+            w("/belly_forces", {"layout": _layout("link", len(belly)), "data": belly}, ns)
+        jc, wc = _floats(reading.joint_currents), _floats(reading.wheel_currents)
+        w("/joint_currents", {"layout": _layout("joint", len(jc)), "data": jc}, ns)
+        w("/wheel_currents", {"layout": _layout("wheel motor", len(wc)), "data": wc}, ns)
         w(
             "/head_command",
             {
@@ -380,6 +393,9 @@ class McapLog:
         if self._truth_pose is not None:
             p, R = self._truth_pose()
             w("/ground_truth/pose", {"header": _header(ns, WORLD_FRAME), "pose": _pose(p, R)}, ns)
+        if self._truth_belly is not None:
+            tb = _floats(self._truth_belly())
+            w("/ground_truth/belly_forces", {"layout": _layout("link", len(tb)), "data": tb}, ns)
         if reading.range_scan is not None:
             w("/range_scan/points", _cloud(reading.range_scan, ns), ns)
         self.steps += 1
