@@ -52,7 +52,8 @@ def _scenario(tmp_path, text):
         ("[success]\nresume_ratio = '0.8'\n" + PHASE, "success.resume_ratio must be a number"),
         ("[sim]\nlink_mass = 1e300\n" + PHASE, "sim.link_mass = 1e+300 is outside"),
         ("[sim]\ntimestep = 1e-9\n" + PHASE, "sim.timestep = 1e-09 is outside"),
-        ("[robot]\nn_wheels = 9\n" + PHASE, "robot: missing keys ['joint_speed_limit'"),
+        ("[robot]\nn_wheels = 9\n" + PHASE,
+         "robot: missing keys ['belly_sensors', 'joint_speed_limit'"),
         ("[robot]\npreset = 't2-snake-3.1'\nn_wheels = 41\n" + PHASE, "robot.n_wheels = 41"),
         ("name = 3\n" + PHASE, "s.toml: name must be a string"),
         (PHASE + FIELD, "takes no [[phases]]"),
@@ -152,6 +153,14 @@ def test_preview_duration_defaults_to_T(tmp_path):
         ({"preset": "t2-snake-3.1", "n_wheels": 5.0}, "robot.n_wheels must be an integer"),
         ({"preset": "nope"}, "robot.preset must be one of"),
         ({"preset": "t2-snake-3.1", "link_length": 1e-9}, "robot.link_length = 1e-09"),
+        (
+            {"preset": "t2-snake-3.1", "belly_sensors": "yes"},
+            "robot.belly_sensors must be true or false, got 'yes'",
+        ),
+        (
+            {"preset": "t2-snake-3.1", "belly_sensors": 1},
+            "robot.belly_sensors must be true or false",
+        ),
         ("nope", "unknown robot preset"),
         (3, "robot must be a preset name or a table"),
     ],
@@ -168,3 +177,12 @@ def test_full_robot_table_needs_no_preset():
     r = RobotParams(n_wheels=5, link_length=0.1, name="five")
     assert read_robot(r.to_dict()) == r
     assert read_robot({"preset": "t2-snake-3.1", "n_wheels": 5}).link_length == 0.0905
+
+
+def test_belly_sensors_are_part_of_the_robot():
+    """The paper's robot has none; a scenario that needs them says so."""
+    assert read_robot("t2-snake-3.1").belly_sensors is False
+    assert read_robot(None).belly_sensors is False
+    on = read_robot({"preset": "t2-snake-3.1", "belly_sensors": True})
+    assert on.belly_sensors is True and on.name == "t2-snake-3.1"
+    assert on != read_robot("t2-snake-3.1")
