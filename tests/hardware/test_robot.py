@@ -52,7 +52,9 @@ def test_moves_joints_and_wheels_in_the_twin(spec):
             r = _run(bot, q, w, 20)
             assert np.allclose(r.joint_angles[[0, 2, 4]], q[[0, 2, 4]], atol=0.05)
             assert np.allclose(r.wheel_speeds, 2.0, atol=0.1)
-            assert r.time > 0.9 and r.belly_forces.shape == (18,)
+            assert r.time > 0.9 and r.belly_forces is None  # no belly sensors on the bus
+            assert r.joint_currents.shape == (17,) and r.wheel_currents.shape == (9, 2)
+            np.testing.assert_allclose(r.wheel_torques, r.wheel_currents * 1.78)
             t = bot.timing()
             assert t["periods"] == 20 and t["imu_zeros"] and t["jitter_ms"]["p99"] < 20
         _stopped(em)  # close(): torque off, wheels stopped

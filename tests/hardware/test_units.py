@@ -48,6 +48,22 @@ def test_torque_current_inverse_and_arrays():
     assert counts.dtype.kind == "i" and counts.tolist() == [2048, 1983]
 
 
+def test_present_current_in_the_joints_sense():
+    """2.69 mA per unit, the sign turned by the servo's direction (one place for both)."""
+    assert U.units_to_current(100, -1) == pytest.approx(-0.269)
+    assert U.units_to_current(np.array([100, -7]), np.array([1, -1])) == pytest.approx(
+        [0.269, 0.01883]
+    )
+    assert U.current_to_units(0.00135) == 1 and U.current_to_units(0.00134) == 0
+    assert U.current_to_units(-0.269, -1) == 100  # the inverse, in the servo's sense
+
+
+@given(st.floats(-5.0, 5.0), st.sampled_from([1, -1]))
+def test_current_round_trip_within_half_a_unit(amps, d):
+    u = U.current_to_units(amps, d)
+    assert abs(U.units_to_current(u, d) - amps) <= 0.5 * 2.69e-3 + 1e-12
+
+
 def test_signed_registers():
     assert U.to_signed(0xFFFFFFFB, 32) == -5 and U.to_signed(5, 32) == 5
     assert U.to_unsigned(-1, 8) == 0xFF
