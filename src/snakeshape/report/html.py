@@ -305,8 +305,11 @@ def _event_rows(m: RunMetrics) -> list[Row]:
 
 def _episode_rows(m: RunMetrics) -> list[Row]:
     def points(e: EpisodeRecord) -> str:
-        return ", ".join(
-            f"wheels {p.front_wheel}-{p.rear_wheel} ({p.force_N:.0f} N)" for p in e.points
+        return (
+            ", ".join(
+                f"wheels {p.front_wheel}-{p.rear_wheel} ({p.force_N:.0f} N)" for p in e.points
+            )
+            or "location unknown"
         )
 
     return [
