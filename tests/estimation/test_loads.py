@@ -14,7 +14,7 @@ ROBOT = preset_robot("t2-snake-3.1")
 
 
 def test_settings_are_checked() -> None:
-    with pytest.raises(SnakeshapeError, match=r"estimator\.loads\.link_mass"):
+    with pytest.raises(SnakeshapeError, match=r"loads\.link_mass"):
         LoadSettings(link_mass=-1.0)
 
 

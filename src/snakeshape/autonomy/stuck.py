@@ -16,10 +16,24 @@ The stuck points are the clusters of adjacent links with underside force above
 "between the 4th and 5th wheels". Measured travel comes from the robot's pose
 estimate (:mod:`snakeshape.estimation`), the roll from its attitude.
 
-A robot without belly sensors (``Reading.belly_forces`` None, as the T² Snake-3.1)
-has only the wheels for the cause in 2: the rule is no progress and wheel
-saturation, and a report carries no stuck points (stuck, location unknown); its
-callers decide what to do without a location.
+**Without belly sensors** (``Reading.belly_forces`` None, as on the T² Snake-3.1)
+the rule reads the contact loads the robot estimates from its servos' torques
+(:mod:`snakeshape.estimation.loads`, a :class:`~snakeshape.estimation.loads.LoadEstimate`
+per period) when it has them:
+
+4. **High-centred**: over the last ``share_window`` seconds with the head commanded
+   forward, the median share of the supported weight that
+   the links' undersides carry is at least ``belly_share`` (the detector's
+   :attr:`StuckDetector.statistic`), the grounded wheels push at ``slip_ratio`` or more
+   of their friction limit (median traction ratio: they slip, or hang in the air) and
+   the statics fit the torques (median residual at most ``fit_residual``: a robot
+   at rest on its belly, not one in motion). Then the wheels carry too little of the
+   robot to push it off its belly, whatever the odometry says (spinning wheels read
+   as travel); the stuck points are the clusters of links whose window-mean estimated
+   force is above ``belly_force``.
+
+Otherwise the rule is 1-3 with the wheels' saturation alone (a stall against a wall),
+and a report carries no stuck points (stuck, location unknown).
 """
 
 from __future__ import annotations
@@ -32,6 +46,7 @@ from typing import NamedTuple
 import numpy as np
 
 from snakeshape.errors import SnakeshapeError, require_positive
+from snakeshape.estimation.loads import LoadEstimate
 from snakeshape.interface import Reading
 
 
@@ -45,13 +60,20 @@ class StuckRule:
     saturation_level: float = 0.9
     saturation_fraction: float = 0.3
     max_roll: float = math.radians(60.0)
+    belly_share: float = 0.6
+    share_window: float = 0.5
+    slip_ratio: float = 0.5
+    fit_residual: float = 3.0
 
     def __post_init__(self) -> None:
         for f in ("window", "progress_ratio", "belly_force", "saturation_level",
-                  "saturation_fraction", "max_roll"):  # fmt: skip
+                  "saturation_fraction", "max_roll", "belly_share", "share_window",
+                  "fit_residual"):  # fmt: skip
             require_positive(f, getattr(self, f))
-        if self.progress_ratio >= 1.0 or self.saturation_level > 1.0:
-            raise SnakeshapeError("progress_ratio must be < 1 and saturation_level ≤ 1")
+        if self.progress_ratio >= 1.0 or self.saturation_level > 1.0 or self.belly_share > 1.0:
+            raise SnakeshapeError(
+                "progress_ratio must be < 1, saturation_level ≤ 1 and belly_share ≤ 1"
+            )
 
 
 class StuckPoint(NamedTuple):
@@ -114,31 +136,78 @@ class StuckDetector:
         self.period = require_positive("period", period)
         n = max(2, int(round(self.rule.window / self.period)))
         self._n = n
-        self._cmd: deque[float] = deque(maxlen=n)
-        self._meas: deque[float] = deque(maxlen=n)
+        self._ns = max(1, int(round(self.rule.share_window / self.period)))
+        self._cmd: deque[float] = deque(maxlen=max(n, self._ns + 1))
+        self._meas: deque[float] = deque(maxlen=max(n, self._ns + 1))
+        self._share = np.full(self._ns, np.nan)  # ring buffers of the estimated loads
+        self._slip = np.zeros(self._ns)
+        self._res = np.zeros(self._ns)
+        self._belly: np.ndarray | None = None
+        self._k = 0  # loads seen since the last reset
+        self.statistic = math.nan  # the window's median belly share (estimated loads)
 
     def reset(self) -> None:
         """Forget the window (after a recovery or a mode switch)."""
         self._cmd.clear()
         self._meas.clear()
+        self._share[:] = np.nan
+        self._k = 0
+        self.statistic = math.nan
+
+    def _track_loads(self, loads: LoadEstimate) -> None:
+        if self._belly is None:
+            self._belly = np.zeros((self._ns, len(loads.belly)))
+        i = self._k % self._ns
+        carried = loads.belly_load + float(np.sum(loads.wheels))
+        self._share[i] = loads.belly_load / carried if carried > 1e-9 else np.nan
+        tr = loads.traction_ratio
+        self._slip[i] = tr if math.isfinite(tr) else 1.0  # no wheel carries load: no grip
+        self._res[i] = loads.residual
+        self._belly[i] = loads.belly
+        self._k += 1
+        full = self._k >= self._ns and not np.isnan(self._share).any()
+        self.statistic = float(np.median(self._share)) if full else math.nan
 
     def update(
-        self, commanded: float, measured: float, reading: Reading, roll: float
+        self,
+        commanded: float,
+        measured: float,
+        reading: Reading,
+        roll: float,
+        loads: LoadEstimate | None = None,
     ) -> StuckReport | None:
-        """Feed cumulative commanded and measured (estimated) travel [m] and the head's
-        estimated roll [rad]; returns a report when stuck (without stuck points when
-        the reading has no belly forces)."""
+        """Feed cumulative commanded and measured (estimated) travel [m], the head's
+        estimated roll [rad] and, for a robot without belly sensors, the period's
+        estimated contact loads; returns a report when stuck (see module doc)."""
         r = self.rule
         self._cmd.append(commanded)
         self._meas.append(measured)
+        estimated = reading.belly_forces is None and loads is not None
+        if estimated:
+            assert loads is not None
+            self._track_loads(loads)
         if abs(roll) > r.max_roll:
             return StuckReport(reading.time, (), 0.0, 0.0, True)
+        ns = self._ns + 1  # share_window's periods of travel: one more sample
+        if (
+            estimated
+            and self.statistic >= r.belly_share
+            and float(np.median(self._slip)) >= r.slip_ratio
+            and float(np.median(self._res)) <= r.fit_residual
+            and len(self._cmd) >= ns
+            and self._cmd[-1] - self._cmd[-ns] > 1e-6
+        ):
+            assert self._belly is not None
+            dm = self._meas[-1] - self._meas[-ns]
+            ratio = dm / (self._cmd[-1] - self._cmd[-ns])
+            points = locate_stuck_points(np.mean(self._belly, axis=0), r.belly_force)
+            return StuckReport(reading.time, points, float(ratio), math.nan, False)
         if len(self._cmd) < self._n:
             return None
-        dc = self._cmd[-1] - self._cmd[0]
+        dc = self._cmd[-1] - self._cmd[-self._n]
         if dc <= 1e-6:
             return None
-        ratio = (self._meas[-1] - self._meas[0]) / dc
+        ratio = (self._meas[-1] - self._meas[-self._n]) / dc
         if ratio >= r.progress_ratio:
             return None
         tq = np.abs(np.asarray(reading.wheel_torques)) / max(reading.wheel_torque_limit, 1e-9)

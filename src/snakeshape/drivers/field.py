@@ -297,7 +297,7 @@ class FieldSupervisor:
             self._blank_until = k + self._blank_resume
         if k >= self._blank_until:
             rep = self.detector.update(
-                self.travel.commanded, self.travel.distance, reading, b.pose.roll
+                self.travel.commanded, self.travel.distance, reading, b.pose.roll, b.loads
             )
             if rep is not None and not rep.tipped_over:  # tip-overs: the sustained rule above
                 self._on_stuck(k, t, rep, b, controller)
@@ -336,7 +336,7 @@ class FieldSupervisor:
         s = self.settings
         pose = b.body
         wheel, link = estimate_contacts(
-            self.robot, b.ground, pose, reading.belly_forces,
+            self.robot, b.ground, pose, b.belly_forces(reading),
             s.wheel_contact_tolerance, s.belly_contact_force,
         )  # fmt: skip
         c = self._cmd

@@ -73,7 +73,7 @@ LOAD_BOUNDS: dict[str, tuple[float, float, str]] = {
 
 @dataclass(frozen=True)
 class LoadSettings:
-    """The body's masses and the load estimate's noise model (TOML ``[estimator.loads]``).
+    """The body's masses and the load estimate's noise model (TOML ``[loads]``).
 
     Attributes:
         link_mass: one link with its servo [kg] (the robot's weighed parts).
@@ -95,7 +95,7 @@ class LoadSettings:
     friction: float = 1.0
 
     def __post_init__(self) -> None:
-        check_number_fields(self, LOAD_BOUNDS, "estimator.loads")
+        check_number_fields(self, LOAD_BOUNDS, "loads")
 
 
 class LoadEstimate(NamedTuple):

@@ -35,6 +35,7 @@ from snakeshape.interface import GroundTruth, RobotInterface
 from snakeshape.io import write_json
 from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.knowledge.belief import KnowledgeSource
+from snakeshape.knowledge.loads import WithLoads
 from snakeshape.knowledge.onboard import OnboardKnowledge
 from snakeshape.loop import HeadCommand, Observer, PhaseSpan, run_loop
 from snakeshape.observers.log import RunLog
@@ -119,16 +120,29 @@ def start_rotation(sc: Scenario) -> np.ndarray:
     return Rz @ Rx
 
 
-def make_knowledge(sc: Scenario, twin: MujocoRobot, mode: str) -> KnowledgeSource:
-    """The knowledge source of a field run: what its driver may know (module doc)."""
+def make_knowledge(sc: Scenario, twin: Any, mode: str) -> KnowledgeSource:
+    """The knowledge source of a field run: what its driver may know (module doc).
+
+    A robot without belly sensors gets its contact loads estimated from its servos'
+    torques in every belief (:class:`~snakeshape.knowledge.loads.WithLoads`), with the
+    joint torque constant of the robot (hardware) or of the twin's servo spec.
+    """
+    source: KnowledgeSource
     if mode == "oracle":
-        return OracleKnowledge(twin, sc.terrain)
-    spec = sc.sensors.resolved().range
-    return OnboardKnowledge(
-        sc.robot, sc.period, np.array(sc.head_position, dtype=float), start_rotation(sc),
-        sc.estimator, None if mode == "blind" else sc.mapping,
-        (spec.noise_a, spec.noise_b), spec.beam_width,
-    )  # fmt: skip
+        source = OracleKnowledge(twin, sc.terrain)
+    else:
+        spec = sc.sensors.resolved().range
+        source = OnboardKnowledge(
+            sc.robot, sc.period, np.array(sc.head_position, dtype=float), start_rotation(sc),
+            sc.estimator, None if mode == "blind" else sc.mapping,
+            (spec.noise_a, spec.noise_b), spec.beam_width,
+        )  # fmt: skip
+    if sc.robot.belly_sensors:
+        return source
+    kt = getattr(twin, "joint_torque_constant", None)
+    if not isinstance(kt, int | float):
+        kt = sc.sensors.resolved().servo.joint_torque_constant
+    return WithLoads(source, sc.robot, float(kt), sc.loads)
 
 
 def field_goal_x(terrain: Terrain, margin: float) -> float:

@@ -32,6 +32,7 @@ from snakeshape.config.toml import load_toml_file
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.drivers.settings import AutonomySettings, autonomy_settings_from_table
 from snakeshape.errors import ConfigError, SnakeshapeError
+from snakeshape.estimation.loads import LOAD_BOUNDS, LoadSettings
 from snakeshape.estimation.odometry import ESTIMATOR_BOUNDS, EstimatorSettings
 from snakeshape.kinematics.robot import RobotParams
 from snakeshape.mapping.settings import MAPPING_BOUNDS, MapSettings
@@ -88,7 +89,10 @@ class Success:
 
 # the onboard layers declare their own ranges (they cannot import config): the reader uses them
 add_bounds(
-    {k: Bound(lo, hi, unit) for k, (lo, hi, unit) in {**MAPPING_BOUNDS, **ESTIMATOR_BOUNDS}.items()}
+    {
+        k: Bound(lo, hi, unit)
+        for k, (lo, hi, unit) in {**MAPPING_BOUNDS, **ESTIMATOR_BOUNDS, **LOAD_BOUNDS}.items()
+    }
 )
 
 
@@ -112,6 +116,7 @@ class Scenario:
     sensors: SensorSpec = field(default_factory=SensorSpec)
     mapping: MapSettings = field(default_factory=MapSettings)
     estimator: EstimatorSettings = field(default_factory=EstimatorSettings)
+    loads: LoadSettings = field(default_factory=LoadSettings)
 
     def without_recovery(self) -> Scenario:
         """Local phases replaced by shape shift at the previous phase's command."""
@@ -159,7 +164,7 @@ class TerrainTable:
 
 
 TABLES = ("robot", "sim", "terrain", "start", "phases", "success", "autonomy", "sensors",
-          "mapping", "estimator")  # fmt: skip
+          "mapping", "estimator", "loads")  # fmt: skip
 GENERATORS: dict[str, Callable[..., Terrain]] = {
     "step-field": random_step_field,
     "valley-field": random_valley_field,
@@ -269,10 +274,11 @@ def scenario_from_dict(data: dict[str, Any], name: str) -> Scenario:
     sensors = read_dataclass(SensorSpec, data.get("sensors", {}), "sensors")
     mapping = read_dataclass(MapSettings, data.get("mapping", {}), "mapping")
     estimator = read_dataclass(EstimatorSettings, data.get("estimator", {}), "estimator")
+    loads = read_dataclass(LoadSettings, data.get("loads", {}), "loads")
     return Scenario(
         top.name or name, top.description, robot, sim, terrain, hp, start.head_yaw, q0,
         start.settle, top.period, phases, success, terrain_params, autonomy, start.head_roll,
-        sensors, mapping, estimator,
+        sensors, mapping, estimator, loads,
     )  # fmt: skip
 
 

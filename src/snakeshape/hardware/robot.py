@@ -195,6 +195,11 @@ class DynamixelRobot:
         self._imu = (np.zeros(3), np.zeros(3))
 
     # ------------------------------------------------------------ lifecycle
+    @property
+    def joint_torque_constant(self) -> float:
+        """The joint servos' torque per ampere [N·m/A] (the hardware file's)."""
+        return float(self.hw.joint_torque_constant)
+
     def __enter__(self) -> DynamixelRobot:
         return self.open()
 

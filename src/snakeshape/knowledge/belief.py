@@ -6,6 +6,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from snakeshape.estimation.loads import LoadEstimate
 from snakeshape.estimation.pose import PoseEstimate
 from snakeshape.interface import Reading
 from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
@@ -28,6 +29,10 @@ class Belief(NamedTuple):
         mode: the knowledge mode that produced it (``KNOWLEDGE_MODES``).
         scan_age: seconds since a range scan last reached the map (0 where the map
             does not come from the range sensor: oracle, blind).
+        loads: the contact loads estimated from the servos' torques
+            (:mod:`snakeshape.estimation.loads`) for a robot without belly sensors;
+            None with them (the reading's belly forces are measured) or when the
+            source does not estimate them.
     """
 
     pose: PoseEstimate
@@ -35,6 +40,13 @@ class Belief(NamedTuple):
     ground: HeightMap
     mode: str
     scan_age: float = 0.0
+    loads: LoadEstimate | None = None
+
+    def belly_forces(self, reading: Reading) -> np.ndarray | None:
+        """The force under each link: measured (belly sensors), else estimated, else None."""
+        if reading.belly_forces is not None:
+            return reading.belly_forces
+        return None if self.loads is None else self.loads.belly
 
 
 @runtime_checkable

@@ -7,8 +7,9 @@ sees it). Per control period:
   terrain with more than ``label_force`` N in all (the twin's belly touch sensors,
   which every twin has whether or not the robot reads them) while, over the last
   ``window`` s of shape shift with the head commanded forward, the true head point
-  advanced less than ``progress_ratio`` of the commanded travel. Periods outside
-  shape shift (recovery, righting) are not labelled.
+  advanced less than ``progress_ratio`` of the commanded travel; it has been stuck
+  since the start of that window (an episode starts there, not before the drive).
+  Periods outside shape shift (recovery, righting) are not labelled.
 * **Alarms.** The driver's ``stuck`` events (its detector's reports).
 * **Episodes.** Maximal runs of labelled periods. An alarm inside an episode, or at
   most ``grace`` s after its end, detects it (delay: from the episode's start);
@@ -56,7 +57,7 @@ class StuckEvaluation:
         self,
         period: float,
         label_force: float = 4.0,
-        window: float = 2.0,
+        window: float = 0.5,
         progress_ratio: float = 0.25,
         grace: float = 1.0,
     ):
@@ -125,7 +126,8 @@ class StuckEvaluation:
         if stuck:
             self.labelled += 1
             if not self._open:
-                self.episodes.append([t, t, math.nan])
+                start = t - (len(self._x) - 1) * self.period  # stuck since the window began
+                self.episodes.append([start, t, math.nan])
                 self._open = True
             self.episodes[-1][1] = t
         else:
