@@ -10,6 +10,7 @@ README's screenshot during the recovery.
 import os
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -50,7 +51,10 @@ def console(tmp_path_factory):
     from snakeshape.experiments.scenario import load_scenario
 
     out = tmp_path_factory.mktemp("console")
-    session = ConsoleSession(load_scenario("stuck-initial"), out, speed=6.0, report=False)
+    sc = load_scenario("stuck-initial")
+    # with belly sensors: the page colours the links on the box from them
+    sc = replace(sc, robot=replace(sc.robot, belly_sensors=True))
+    session = ConsoleSession(sc, out, speed=6.0, report=False)
     app = ConsoleApp(session, "127.0.0.1", 0)
     with pw.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)

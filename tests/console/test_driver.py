@@ -8,6 +8,7 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +43,9 @@ CONSOLE = Path(__file__).resolve().parents[2] / "src" / "snakeshape" / "console"
 
 @pytest.fixture(scope="module")
 def sc():
-    return load_scenario("stuck-initial")
+    """Exp. 4.1 on a robot with belly sensors (the desk locates the stuck point by them)."""
+    base = load_scenario("stuck-initial")
+    return replace(base, robot=replace(base.robot, belly_sensors=True))
 
 
 class Counting:
@@ -345,6 +348,21 @@ def test_target_handle_round_trip_and_suggest(sc):
     assert plan.passed and desk.part == plan.part
     summary = desk.preview(r, b, support)  # the static stability check ran too
     assert "com_outside_support" in summary.result.flags
+
+
+def test_without_belly_sensors_the_desk_knows_no_stuck_point(sc):
+    """The paper's robot: no loaded link to name, Suggest says why, no link touches."""
+    from snakeshape.console.driver import support_check
+    from snakeshape.drivers.settings import AutonomySettings
+
+    bare = replace(sc, robot=replace(sc.robot, belly_sensors=False))
+    r, b = _known(bare)
+    assert r.belly_forces is None
+    desk = RecoveryDesk(bare.robot, bare.phases[1].local, 3, 7)
+    assert desk.stuck_points((), r, 4.0) == ()
+    with pytest.raises(SnakeshapeError, match="location is unknown"):
+        desk.suggest((), r, b)
+    assert not support_check(bare.robot, b, r, AutonomySettings()).link_contact.any()
 
 
 def test_desk_reads_the_belief_not_the_truth(sc):

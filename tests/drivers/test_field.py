@@ -139,6 +139,35 @@ def test_belly_random_starts_on_its_boxes_and_recovers():
         assert m.outcome == Outcome.CROSSED and m.recoveries == 1, method
 
 
+def test_without_belly_sensors_nothing_reads_them(tmp_path):
+    """Seed 4 of belly-random on the paper's robot (no belly sensors): the run goes on
+    without a stuck location (no recovery is planned), no link counts as touching, and
+    the log's belly columns hold the twin's label, not a reading."""
+    from dataclasses import replace
+
+    from snakeshape.drivers.field import estimate_contacts, link_contacts
+
+    base = field_scenario(load_scenario("belly-random"), 4)
+    sc = replace(base, robot=replace(base.robot, belly_sensors=False),
+                 autonomy=replace(base.autonomy, time_limit=6.0))  # fmt: skip
+    res = run_scenario(sc, tmp_path, video=False, method="auto", knowledge="oracle")
+    m = res.metrics
+    assert m.outcome == Outcome.FAILED and m.recoveries == 0
+    assert all(e.points == () for e in m.episodes)
+    assert m.extra["contact_estimate"].endswith("links: none (no belly sensors)")
+    assert np.nanmax(res.log.column("belly_force_N")) > 4.0  # the box, as ground truth
+    assert np.isfinite(res.log.column("joint_current2")).all()
+    assert not link_contacts(ROBOT, None, 0.5).any()
+    wheel, link = estimate_contacts(ROBOT, FlatGround(), _body(), None, 0.01, 0.5)
+    assert link.shape == (ROBOT.n_links,) and not link.any() and wheel.any()
+
+
+def _body():
+    from snakeshape.kinematics.robot import forward_kinematics
+
+    return forward_kinematics(ROBOT, np.zeros(ROBOT.n_joints), (0.0, 0.0, ROBOT.wheel_radius))
+
+
 # ------------------------------------------------------------ tip-over and righting
 def _run_field(sc, method=None, mode="onboard"):
     """The scenario's field run with the twin started at its ``[start] head_roll``."""
