@@ -1,6 +1,7 @@
 """The one loop drives a robot that is not MuJoCo: scripted phases and the field supervisor."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -27,10 +28,11 @@ class KinematicRobot:
     """Servos reach their targets in one period; the head rolls forward at the speed of
     the first wheel pair along x. ``stuck_until_arch``: a load under link 9 holds the
     robot until the pitch joints around it have lifted it (an arch of ≥ 0.3 rad); the
-    wheels then stall (no speed, full torque). Its IMU reads gravity and no rotation."""
+    wheels then stall (no speed, full torque). Its IMU reads gravity and no rotation;
+    ``belly_sensors``: whether its readings carry belly forces (the preset has none)."""
 
-    def __init__(self, period=0.05, stuck_until_arch=False):
-        self.robot, self.period = ROBOT, period
+    def __init__(self, period=0.05, stuck_until_arch=False, belly_sensors=False):
+        self.robot, self.period = replace(ROBOT, belly_sensors=belly_sensors), period
         self.q = np.zeros(ROBOT.n_joints)
         self._target = self.q.copy()
         self._wheels = np.zeros((ROBOT.n_wheels, 2))
@@ -51,7 +53,8 @@ class KinematicRobot:
         return Reading(
             time=self.k * self.period, joint_angles=self.q.copy(),
             joint_speeds=np.zeros_like(self.q), wheel_speeds=wheels, wheel_torques=torques,
-            wheel_torque_limit=1.0, belly_forces=belly, imu_acc=np.array([0.0, 0.0, 9.81]),
+            wheel_torque_limit=1.0, belly_forces=belly if self.robot.belly_sensors else None,
+            imu_acc=np.array([0.0, 0.0, 9.81]),
             imu_gyro=np.zeros(3), joint_currents=np.zeros_like(self.q),
             wheel_currents=torques / 1.78,
         )  # fmt: skip
@@ -142,7 +145,7 @@ def test_scripted_phases_through_the_loop():
 
 def test_field_supervisor_recovers_a_kinematic_robot():
     """Stuck (no progress, load under link 9) → plan → local control → resume → crossed."""
-    robot = KinematicRobot(stuck_until_arch=True)
+    robot = KinematicRobot(stuck_until_arch=True, belly_sensors=True)
     settings = AutonomySettings(method="auto", time_limit=120.0, local_duration=12.0)
     # the stand-in's head moves by a rule no estimator models, so it tells its pose itself
     sup = FieldSupervisor(ROBOT, StandInKnowledge(robot), settings, robot.period, goal_x=1.7)
@@ -156,3 +159,24 @@ def test_field_supervisor_recovers_a_kinematic_robot():
     p = sup.episodes[0].report.points[0]
     assert (p.front_wheel, p.rear_wheel) == (4, 5)  # link 9: between wheels 4 and 5
     assert math.isfinite(log.column("d_c_m")[log.modes == 1].max())
+
+
+def test_without_belly_sensors_stuck_is_seen_but_not_located():
+    """The same stall on a robot without belly sensors: the saturated wheels make it a
+    stuck state, with no location, so no plan; the log's belly columns are NaN (no
+    reading, no ground truth), the servo currents are logged."""
+    robot = KinematicRobot(stuck_until_arch=True)
+    settings = AutonomySettings(method="auto", time_limit=8.0, local_duration=12.0)
+    sup = FieldSupervisor(robot.robot, StandInKnowledge(robot), settings, robot.period,
+                          goal_x=1.7)  # fmt: skip
+    ctl = SnakeController(robot.robot, robot.period)
+    log = MemoryLog(robot.robot, sup.max_steps + 1)
+    run_loop(robot, ctl, sup, [log], sup.max_steps + 1)
+    stuck = [e for e in sup.events if e.kind == EventKind.STUCK]
+    assert stuck and all(e.detail == "location unknown" for e in stuck)
+    assert EventKind.NO_PLAN in [e.kind for e in sup.events]
+    assert EventKind.RECOVER not in [e.kind for e in sup.events]
+    assert all(e.report.points == () and e.plan is None for e in sup.episodes)
+    assert sup.outcome is not None and sup.outcome.value == "failed"
+    assert np.all(np.isnan(log.column("belly_force_N"))) and np.all(np.isnan(log.column("belly9")))
+    np.testing.assert_allclose(log.column("wheel_current1l"), 1.0 / 1.78)

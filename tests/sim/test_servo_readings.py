@@ -122,7 +122,7 @@ def test_noise_sigma_over_many_samples():
 
 
 def test_noise_in_the_twin_matches_its_sigma():
-    """At rest over 100 periods, 3400 samples of reading − actuator force / K_t (±8 %)."""
+    """At rest over 100 periods, 3500 samples of reading − actuator force / K_t (±8 %)."""
     tw = _head_lifted()
     kt = tw._cur.torque_constant
     err = []
