@@ -153,6 +153,8 @@ class RunMetrics:
     commanded_m: float = 0.0
     max_joint_ratio: float = 0.0
     max_joint_ratio_measured: float = 0.0
+    # from the log's belly columns: the reading's, or the twin's ground truth on a robot
+    # without belly sensors (an evaluation label); None without either (hardware)
     belly_contact_force_before_N: float | None = None
     belly_contact_force_after_N: float | None = None
     obstacle_force_before_N: float | None = None

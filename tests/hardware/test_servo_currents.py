@@ -81,3 +81,11 @@ def test_the_bus_reads_no_belly_sensors(spec):
     belly = replace(spec.robot, belly_sensors=True)
     with pytest.raises(ConfigError, match="belly_sensors = true, but the DYNAMIXEL bus"):
         DynamixelRobot(spec.hardware, belly)
+
+
+def test_a_scenario_that_needs_belly_sensors_cannot_run_on_the_bus(spec):
+    from snakeshape.experiments.scenario import load_scenario
+    from snakeshape.hardware.robot import open_for_scenario
+
+    with pytest.raises(ConfigError, match="step-field needs belly sensors"):
+        open_for_scenario(spec, load_scenario("step-field"), port="/dev/null")

@@ -268,13 +268,14 @@ class TwinPhysics:
             from snakeshape.experiments.scenario import load_scenario
 
             sc = load_scenario(scenario)
-            if sc.robot != robot:
+            # the terrain and the start pose; belly sensors or not, the bus reads none
+            if dataclasses.replace(sc.robot, belly_sensors=robot.belly_sensors) != robot:
                 raise EmulatorError(
                     f"scenario {sc.name} is for robot {sc.robot.name}, "
                     f"the hardware file for {robot.name}"
                 )
             self.twin = MujocoRobot(
-                sc.robot,
+                robot,
                 sc.sim,
                 sc.terrain,
                 sc.head_position,
