@@ -12,10 +12,11 @@ from snakeshape.hardware import units
 from snakeshape.kinematics.robot import preset_robot
 from snakeshape.sensing.spec import SensorSpec, ServoSpec
 from snakeshape.sim.sensors import ServoCurrents
-from snakeshape.sim.terrain import flat
-from snakeshape.sim.twin import MujocoRobot
 
 pytest.importorskip("mujoco")
+
+from snakeshape.sim.terrain import flat
+from snakeshape.sim.twin import MujocoRobot
 
 ROBOT = preset_robot("t2-snake-3.1")
 NJ, NW = ROBOT.n_joints, 2 * ROBOT.n_wheels
