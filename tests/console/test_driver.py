@@ -579,4 +579,25 @@ def test_e_stop_stops_the_head_holds_the_joints_and_is_latched(sc):
     head, _ = period(16)
     assert head.v_c == 0.05
     app = (CONSOLE / "app.py").read_text()
-    assert 'hotkey="escape"' in app and '"E-STOP (Esc)"' in app and "EStop(" in app
+    assert 'hotkey="escape"' in app and '"E-STOP (Esc)"' in app and "session.e_stop(" in app
+
+
+def test_the_session_e_stop_reaches_the_driver_and_a_real_robot(tmp_path):
+    """The page's e-stop goes to the driver (EStop) and, on hardware, to the robot
+    (its e-stop request at the next bus call)."""
+    from snakeshape.console.driver import EStop
+    from snakeshape.console.session import ConsoleSession
+    from snakeshape.experiments.scenario import load_scenario
+
+    session = ConsoleSession(load_scenario("flat"), tmp_path, report=False)
+    asked: list[str] = []
+
+    class Bot:
+        def request_e_stop(self, source: str) -> None:
+            asked.append(source)
+
+    session.robot = Bot()  # type: ignore[assignment]
+    session.e_stop("E-STOP button, tab 1")
+    cmd = session.commands.get_nowait()
+    assert isinstance(cmd, EStop) and cmd.source == "E-STOP button, tab 1"
+    assert asked == ["console: E-STOP button, tab 1"]

@@ -139,22 +139,23 @@ def test_belly_random_starts_on_its_boxes_and_recovers():
         assert m.outcome == Outcome.CROSSED and m.recoveries == 1, method
 
 
-def test_without_belly_sensors_nothing_reads_them(tmp_path):
-    """Seed 4 of belly-random on the paper's robot (no belly sensors): the run goes on
-    without a stuck location (no recovery is planned), no link counts as touching, and
-    the log's belly columns hold the twin's label, not a reading."""
+def test_without_belly_sensors_the_servos_locate_the_stuck_point(tmp_path):
+    """Seed 4 of belly-random on the paper's robot (no belly sensors): the reading has
+    no belly forces; the stuck state is detected and located from the servos' torques
+    (wheels 5-6, as the touch sensors say), recovered, and the field crossed; the
+    log's belly columns hold the twin's label, not a reading."""
     from dataclasses import replace
 
     from snakeshape.drivers.field import estimate_contacts, link_contacts
 
     base = field_scenario(load_scenario("belly-random"), 4)
-    sc = replace(base, robot=replace(base.robot, belly_sensors=False),
-                 autonomy=replace(base.autonomy, time_limit=6.0))  # fmt: skip
+    sc = replace(base, robot=replace(base.robot, belly_sensors=False))
     res = run_scenario(sc, tmp_path, video=False, method="auto", knowledge="oracle")
     m = res.metrics
-    assert m.outcome == Outcome.FAILED and m.recoveries == 0
-    assert all(e.points == () for e in m.episodes)
-    assert m.extra["contact_estimate"].endswith("links: none (no belly sensors)")
+    assert m.outcome == Outcome.CROSSED and m.recoveries >= 1, m.failure_cause
+    p0 = m.episodes[0].points[0]
+    assert (p0.front_wheel, p0.rear_wheel) == (5, 6)
+    assert m.extra["contact_estimate"].endswith("(no belly sensors)")
     assert np.nanmax(res.log.column("belly_force_N")) > 4.0  # the box, as ground truth
     assert np.isfinite(res.log.column("joint_current2")).all()
     assert not link_contacts(ROBOT, None, 0.5).any()

@@ -250,7 +250,11 @@ class FieldSupervisor:
             "margin_min_m": None if not math.isfinite(self.margin_min) else self.margin_min,
             "body_roll_max_deg": math.degrees(self.roll_max),
             "contact_estimate": "wheels: believed body + height map; links: "
-            + ("belly force" if self.robot.belly_sensors else "none (no belly sensors)"),
+            + (
+                "belly force"
+                if self.robot.belly_sensors
+                else "estimated loads from the servos' torques (no belly sensors)"
+            ),
             "knowledge": self.knowledge.summary(),
         }
 
