@@ -125,6 +125,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise SnakeshapeError(
             f"--seed, --method and --knowledge apply to field scenarios, not {scenario.name}"
         )
+    if args.belly_sensors is not None:
+        from dataclasses import replace
+
+        on = args.belly_sensors == "on"
+        scenario = replace(scenario, robot=replace(scenario.robot, belly_sensors=on))
     if args.seed is not None:
         from snakeshape.experiments.seeding import field_scenario
 
@@ -270,6 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="drive Dynamixel servos described by this hardware file (no video)",
     )
     r.add_argument("--port", help="serial port (overrides the hardware file's)")
+    r.add_argument("--belly-sensors", choices=("on", "off"), default=None,
+                   help="the robot with or without belly touch sensors (default: the "
+                        "scenario's; off: stuck states located from the servos)")  # fmt: skip
     r.add_argument("--live-view", action="store_true",
                    help="stream the run to Foxglove (the topics of log.mcap)")  # fmt: skip
     r.add_argument("--live-host", default="127.0.0.1",

@@ -144,7 +144,9 @@ class StuckDetector:
         self._res = np.zeros(self._ns)
         self._belly: np.ndarray | None = None
         self._k = 0  # loads seen since the last reset
-        self.statistic = math.nan  # the window's median belly share (estimated loads)
+        # the rule's score (estimated loads): the window's median belly share where the
+        # slip and fit conditions hold, 0 where they do not, NaN before a full window
+        self.statistic = math.nan
 
     def reset(self) -> None:
         """Forget the window (after a recovery or a mode switch)."""
@@ -166,7 +168,13 @@ class StuckDetector:
         self._belly[i] = loads.belly
         self._k += 1
         full = self._k >= self._ns and not np.isnan(self._share).any()
-        self.statistic = float(np.median(self._share)) if full else math.nan
+        r = self.rule
+        slips = float(np.median(self._slip)) >= r.slip_ratio
+        fits = float(np.median(self._res)) <= r.fit_residual
+        # the rule's score: the belly share where the other two conditions hold, else 0
+        self.statistic = (
+            (float(np.median(self._share)) if slips and fits else 0.0) if full else (math.nan)
+        )
 
     def update(
         self,
@@ -192,8 +200,6 @@ class StuckDetector:
         if (
             estimated
             and self.statistic >= r.belly_share
-            and float(np.median(self._slip)) >= r.slip_ratio
-            and float(np.median(self._res)) <= r.fit_residual
             and len(self._cmd) >= ns
             and self._cmd[-1] - self._cmd[-ns] > 1e-6
         ):

@@ -23,6 +23,15 @@ def _interrupted(cmd: str, out: str) -> int:
     return 130
 
 
+def _on_off(value: str | None) -> bool | None:
+    """``--belly-sensors on|off`` (None: as the scenario's robot says)."""
+    if value is None:
+        return None
+    if value not in ("on", "off"):
+        raise SnakeshapeError(f"--belly-sensors must be on or off, got {value!r}")
+    return value == "on"
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     from snakeshape.experiments.study import run_study
     from snakeshape.experiments.tables import summary_table
@@ -33,7 +42,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
                                 _methods(args.methods), progress=not args.quiet,
                                 knowledge=_methods(args.knowledge) if args.knowledge else None,
                                 backend=args.backend, address=args.address,
-                                retries=args.retries)  # fmt: skip
+                                retries=args.retries,
+                                belly_sensors=_on_off(args.belly_sensors))  # fmt: skip
     except KeyboardInterrupt:
         return _interrupted("study", args.out)
     print(summary_table(summary))
@@ -77,6 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     st.add_argument("--knowledge", default=None,
                     help="comma-separated knowledge modes (onboard, oracle, blind); each method "
                          "runs in each mode (default: the scenario's)")  # fmt: skip
+    st.add_argument("--belly-sensors", choices=("on", "off"), default=None,
+                    help="the robot with or without belly touch sensors (default: the "
+                         "scenario's; off: stuck states located from the servos)")  # fmt: skip
     st.add_argument("--out", required=True, help="output folder (resumes if it holds trials)")
     _add_backend_args(st)
     st.set_defaults(func=_cmd_study)

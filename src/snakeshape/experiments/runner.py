@@ -40,6 +40,7 @@ from snakeshape.knowledge.onboard import OnboardKnowledge
 from snakeshape.loop import HeadCommand, Observer, PhaseSpan, run_loop
 from snakeshape.observers.log import RunLog
 from snakeshape.observers.perception import PerceptionEvaluation
+from snakeshape.observers.stuck_labels import StuckEvaluation
 from snakeshape.results import Cause, Outcome, RunMetrics, describe_error
 from snakeshape.sim.oracle import OracleKnowledge
 from snakeshape.sim.terrain import Terrain
@@ -254,10 +255,11 @@ def run_scenario(
         from snakeshape.observers.mcap_log import McapLog
 
         observers.append(McapLog(out / "log.mcap", sc.robot))
-    perception = None
+    evaluations: dict[str, Any] = {}  # ground truth against what the robot knew and did
     if field:
-        perception = PerceptionEvaluation(sc.terrain, sc.robot.wheel_offset)
-        observers.append(perception)
+        evaluations["perception"] = PerceptionEvaluation(sc.terrain, sc.robot.wheel_offset)
+        evaluations["stuck_detection"] = StuckEvaluation(sc.period)
+        observers.extend(evaluations.values())
     vid = None
     if video and out is not None and robot is None:
         from snakeshape.observers.video import VideoObserver
@@ -280,7 +282,7 @@ def run_scenario(
         try:
             metrics, spans = _finish(sc, driver, log, twin, ctl, recovery, vid, out,
                                      time.perf_counter() - wall0, error, cause,
-                                     perception)  # fmt: skip
+                                     evaluations)  # fmt: skip
         except Exception as exc2:
             if error is None:
                 raise
@@ -290,7 +292,7 @@ def run_scenario(
     return RunResult(metrics, log, spans, vid.path if vid is not None else None)
 
 
-def _finish(sc, driver, log, twin, ctl, recovery, vid, out, wall, error, cause, perception=None):
+def _finish(sc, driver, log, twin, ctl, recovery, vid, out, wall, error, cause, evaluations=None):
     """Metrics of the run (also after an error) and ``metrics.json``."""
     video_name = vid.path.name if vid is not None and vid.path else None
     video_error = vid.error if vid is not None else None
@@ -314,8 +316,10 @@ def _finish(sc, driver, log, twin, ctl, recovery, vid, out, wall, error, cause, 
     # the log's "phase" column indexes these labels
     extra = {**metrics.extra, "log_phase_labels": list(log.labels), **hardware_metrics(twin),
              "environment": environment()}  # fmt: skip
-    if perception is not None:
-        extra["perception"] = perception.summary()
+    for key, ev in (evaluations or {}).items():
+        summary = ev.summary()
+        if summary:  # empty without ground truth (hardware)
+            extra[key] = summary
     metrics = replace(metrics, extra=extra)
     if out is not None:
         write_json(out / "metrics.json", metrics.to_json())

@@ -102,6 +102,14 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     return m
 
 
+def with_belly_sensors(data: dict[str, Any], on: bool) -> dict[str, Any]:
+    """The scenario document with its robot's ``belly_sensors`` set (a preset name becomes
+    ``{preset = NAME, belly_sensors = on}``)."""
+    robot = data.get("robot", "t2-snake-3.1")
+    table = {"preset": robot} if isinstance(robot, str) else dict(robot)
+    return {**data, "robot": {**table, "belly_sensors": bool(on)}}
+
+
 def split_arm(arm: str) -> tuple[str, str | None]:
     """``"auto@oracle"`` → ``("auto", "oracle")``; a bare method runs the scenario's mode."""
     method, _, knowledge = arm.partition("@")
@@ -248,10 +256,12 @@ def run_study(
     address: str | None = None,
     retries: int = 2,
     knowledge: Sequence[str] | None = None,
+    belly_sensors: bool | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the study (each method in each ``knowledge`` mode); write
     ``summary.json``, ``summary.md``, ``trials.csv``, ``study.png``. Every input is
-    checked before anything is created."""
+    checked before anything is created. ``belly_sensors``: give the scenario's robot
+    belly sensors (True) or take them away (False); None: as the scenario says."""
     from snakeshape.experiments.study_figure import study_figure
     from snakeshape.experiments.tables import study_rows, summary_table, write_table
 
@@ -264,6 +274,8 @@ def run_study(
     check_backend(backend, address)
     out = check_out(out)
     data, name = scenario_source(scenario)
+    if belly_sensors is not None:
+        data = with_belly_sensors(data, belly_sensors)
     plan = {"scenario": scenario, "scenario_digest": digest(data)}
     check_plan(out, "study.json", plan)
     hook = os.environ.get(EXIT_HOOK_ENV) or None
@@ -322,6 +334,7 @@ def summarize(
             "stuck_events_per_field": float(np.mean([r.get("stuck_events", 0) for r in rs]))
             if rs else None,
             "perception": perception_summary(rs),
+            "stuck_detection": detection_summary(rs),
         }  # fmt: skip
     comparisons = {
         f"{a} vs {b}": paired_comparison(crossed_by[a], crossed_by[b])
@@ -355,6 +368,35 @@ def _stat(values: list[float | None]) -> dict[str, float] | None:
     return {"median": float(np.median(v)), "mean": float(np.mean(v)),
             "p2_5": float(np.percentile(v, 2.5)), "p97_5": float(np.percentile(v, 97.5)),
             "n": int(v.size)}  # fmt: skip
+
+
+def detection_summary(rs: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The stuck detector against the ground-truth labels over a method's trials: recall
+    and precision over all episodes and alarms (95 % Wilson intervals), detection delay,
+    location within one link, and the summed ROC bins (``observers.stuck_labels``)."""
+    det = [r.get("stuck_detection") for r in rs if r.get("stuck_detection")]
+    if not det:
+        return None
+    episodes = sum(d["episodes"] for d in det)
+    detected = sum(d["detected"] for d in det)
+    alarms = sum(d["alarms"] for d in det)
+    true_alarms = sum(d["true_alarms"] for d in det)
+    delays = [x for d in det for x in d["delays_s"]]
+    loc = [x for d in det for x in d["location_errors_links"]]
+    roc = [d.get("roc") for d in det if d.get("roc")]
+
+    def rate(k: int, n: int) -> dict[str, Any]:
+        ci = wilson(k, n)
+        return {"k": k, "n": n, "rate": k / n if n else None, "ci95": [ci.low, ci.high]}
+
+    return {
+        "recall": rate(detected, episodes),
+        "precision": rate(true_alarms, alarms),
+        "delay_s": _stat(list(delays)),
+        "located_within_one_link": rate(sum(1 for e in loc if e <= 1), len(loc)),
+        "roc": {"bins": roc[0]["bins"], "pos": np.sum([r["pos"] for r in roc], axis=0).tolist(),
+                "neg": np.sum([r["neg"] for r in roc], axis=0).tolist()} if roc else None,
+    }  # fmt: skip
 
 
 def perception_summary(rs: list[dict[str, Any]]) -> dict[str, Any]:
