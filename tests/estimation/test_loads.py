@@ -60,3 +60,67 @@ def test_gravity_torques_match_mujoco_for_static_poses() -> None:
         p, R = tw.true_head_pose()
         body = forward_kinematics(ROBOT, q, p, R)
         assert np.allclose(est.gravity_torques(body), d.qfrc_bias[dof], atol=1e-6)
+
+
+def _settled_loads(sc):  # noqa: ANN001, ANN202
+    """The twin at rest on its start terrain: (estimated loads, true belly forces)."""
+    from snakeshape.experiments.runner import make_twin
+
+    tw = make_twin(sc, "oracle")
+    for _ in range(10):  # half a second at rest
+        tw.advance()
+    r = tw.read()
+    p, R = tw.true_head_pose()
+    body = forward_kinematics(ROBOT, r.joint_angles, p, R)
+    kt = sc.sensors.resolved().servo.joint_torque_constant
+    est = LoadEstimator(ROBOT, sc.loads)
+    return (
+        est,
+        est.estimate(body, r.joint_currents * kt, r.wheel_torques, sc.terrain),
+        (tw.true_belly_forces()),
+    )
+
+
+def _clusters(forces: np.ndarray, threshold: float = 4.0) -> list[list[int]]:
+    out: list[list[int]] = []
+    for k in (np.flatnonzero(forces > threshold) + 1).tolist():
+        if out and k == out[-1][-1] + 1:
+            out[-1].append(k)
+        else:
+            out.append([k])
+    return out
+
+
+@pytest.mark.parametrize("seed", [4, 10])  # one box under joint 11; two (joints 7, 11)
+def test_the_loads_find_the_belly_obstacles_the_touch_sensors_feel(seed: int) -> None:
+    """belly-random at rest, the paper's robot (no belly sensors): from the servo
+    currents alone the estimate puts most of the weight where the touch sensors (the
+    twin's ground truth) feel it, each true contact within one link of an estimated
+    one, and no estimated contact where nothing touches."""
+    from dataclasses import replace
+
+    from snakeshape.experiments.scenario import load_scenario
+    from snakeshape.experiments.seeding import field_scenario
+
+    base = field_scenario(load_scenario("belly-random"), seed)
+    sc = replace(base, robot=replace(base.robot, belly_sensors=False))
+    est, loads, true = _settled_loads(sc)
+    assert loads.belly_load == pytest.approx(float(np.sum(true)), abs=0.15 * est.weight)
+    found, truth = _clusters(loads.belly), _clusters(true)
+    assert len(truth) == (2 if seed == 10 else 1)
+    for c in truth:  # every true contact is found within one link
+        assert min(abs(k - j) for k in c for f in found for j in f) <= 1, (found, truth)
+    for f in found:  # nothing found far from a true contact
+        assert min(abs(k - j) for k in f for c in truth for j in c) <= 1, (found, truth)
+
+
+def test_on_flat_ground_the_wheels_carry_the_robot() -> None:
+    from dataclasses import replace
+
+    from snakeshape.experiments.scenario import load_scenario
+
+    base = load_scenario("flat")
+    sc = replace(base, robot=replace(base.robot, belly_sensors=False))
+    est, loads, true = _settled_loads(sc)
+    assert float(np.sum(true)) < 1.0
+    assert loads.belly_load < 0.1 * est.weight

@@ -27,8 +27,9 @@ equilibrium of the chain links them to the forces the ground exerts on it:
   ground, else with the lower convex hull of all wheel pairs' lowest points along
   the body (tolerance ``lift_tolerance``). Every link's underside may carry load.
 * **Solve.** Each row is scaled by its noise (``torque_sigma`` for joint torques,
-  ``force_sigma`` for the equilibrium rows) and the support forces solve a
-  non-negative least-squares problem (:func:`~snakeshape.estimation.nnls.nnls`).
+  ``force_sigma`` for the equilibrium rows), a ridge row ``f_k / belly_prior`` per
+  link prefers the wheels where both explain the torques, and the support forces
+  solve a non-negative least-squares problem (:func:`~snakeshape.estimation.nnls.nnls`).
 
 Without the lift test the problem is not identifiable: a load on link 9 and one on
 the wheel pair at joint 8 next to it produce nearly the same joint torques; with
@@ -68,6 +69,7 @@ LOAD_BOUNDS: dict[str, tuple[float, float, str]] = {
     "LoadSettings.force_sigma": (1e-3, 1e4, "N"),
     "LoadSettings.lift_tolerance": (1e-4, 0.2, "m"),
     "LoadSettings.friction": (0.05, 5.0, ""),
+    "LoadSettings.belly_prior": (0.1, 1e4, "N"),
 }
 
 
@@ -84,6 +86,9 @@ class LoadSettings:
         force_sigma: error of the weight balance [N].
         lift_tolerance: a wheel pair more than this above the ground is lifted [m].
         friction: nominal wheel-ground friction coefficient (traction ratio).
+        belly_prior: scale of the prior on each link's underside force [N]: where
+            grounded wheels and links explain the torques equally well, the wheels
+            carry the load (a ridge term ``(f_k / belly_prior)²`` per link).
     """
 
     link_mass: float = 0.3
@@ -93,6 +98,7 @@ class LoadSettings:
     force_sigma: float = 2.0
     lift_tolerance: float = 0.006
     friction: float = 1.0
+    belly_prior: float = 10.0
 
     def __post_init__(self) -> None:
         check_number_fields(self, LOAD_BOUNDS, "loads")
@@ -206,16 +212,23 @@ class LoadEstimator:
         tau = np.asarray(joint_torques, dtype=float)
         rows = np.vstack([A / s.torque_sigma, eq / s.force_sigma])
         rhs = np.concatenate([(tau - tau_g - tau_t) / s.torque_sigma, beq / s.force_sigma])
+        m = len(rhs)
+        prior = np.zeros((nl, len(supports)))  # ridge on the links' forces
+        prior[:, n + 1 :] = np.eye(nl) / s.belly_prior
+        rows = np.vstack([rows, prior])
+        rhs = np.concatenate([rhs, np.zeros(nl)])
         keep = np.concatenate([grounded, np.ones(nl, dtype=bool)])
         f = np.zeros(len(supports))
-        f[keep], res = nnls(rows[:, keep], rhs)
+        f[keep], _ = nnls(rows[:, keep], rhs)
+        fit = rows[:m] @ f - rhs[:m]
+        res = float(np.linalg.norm(fit))
         wheels, belly = f[: n + 1], f[n + 1 :]
         carried = float(np.sum(wheels[1:]))
         ratio = math.nan
         if carried > 1e-6:
             pushed = float(np.sum(np.abs(tw.sum(axis=1)) * (wheels[1:] > 0)))
             ratio = pushed / (s.friction * r * carried)
-        return LoadEstimate(belly, wheels, grounded, ratio, res / math.sqrt(len(rhs)))
+        return LoadEstimate(belly, wheels, grounded, ratio, res / math.sqrt(m))
 
     def _grounded(
         self, pair_pts: np.ndarray, pair_low: np.ndarray, ground: HeightMap | None
