@@ -350,19 +350,26 @@ def test_target_handle_round_trip_and_suggest(sc):
     assert "com_outside_support" in summary.result.flags
 
 
-def test_without_belly_sensors_the_desk_knows_no_stuck_point(sc):
-    """The paper's robot: no loaded link to name, Suggest says why, no link touches."""
+def test_without_belly_sensors_the_desk_locates_by_the_servos(sc):
+    """The paper's robot on Exp. 4.1: the belief's loads (from the servos' torques) name
+    the loaded links between wheels 4 and 5, Suggest plans over them and the links
+    count as touching; a belief without loads knows no stuck point, and Suggest says so."""
     from snakeshape.console.driver import support_check
     from snakeshape.drivers.settings import AutonomySettings
 
     bare = replace(sc, robot=replace(sc.robot, belly_sensors=False))
     r, b = _known(bare)
-    assert r.belly_forces is None
+    assert r.belly_forces is None and b.loads is not None
     desk = RecoveryDesk(bare.robot, bare.phases[1].local, 3, 7)
-    assert desk.stuck_points((), r, 4.0) == ()
+    pts = desk.stuck_points((), r, 4.0, b)
+    assert pts and (pts[0].front_wheel, pts[0].rear_wheel) == (4, 5)
+    plan = desk.suggest(pts, r, b)
+    assert plan.part.front_wheel <= 4 and plan.part.rear_wheel >= 5
+    assert support_check(bare.robot, b, r, AutonomySettings()).link_contact[8:10].any()
+    blind = b._replace(loads=None)
+    assert desk.stuck_points((), r, 4.0, blind) == ()
     with pytest.raises(SnakeshapeError, match="location is unknown"):
-        desk.suggest((), r, b)
-    assert not support_check(bare.robot, b, r, AutonomySettings()).link_contact.any()
+        desk.suggest((), r, blind)
 
 
 def test_desk_reads_the_belief_not_the_truth(sc):

@@ -62,7 +62,7 @@ def test_gravity_torques_match_mujoco_for_static_poses() -> None:
         assert np.allclose(est.gravity_torques(body), d.qfrc_bias[dof], atol=1e-6)
 
 
-def _settled_loads(sc):  # noqa: ANN001, ANN202
+def _settled_loads(sc):
     """The twin at rest on its start terrain: (estimated loads, true belly forces)."""
     from snakeshape.experiments.runner import make_twin
 

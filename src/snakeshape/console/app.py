@@ -424,8 +424,8 @@ class ConsoleApp:
             st = self.session.status
             reading, belief, support = self._known()
             pts = st.report.points if st is not None and st.report is not None else ()
-            plan = self.desk.suggest(self.desk.stuck_points(pts, reading, self.rule.belly_force),
-                                     reading, belief, support)  # fmt: skip
+            where = self.desk.stuck_points(pts, reading, self.rule.belly_force, belief)
+            plan = self.desk.suggest(where, reading, belief, support)
         except SnakeshapeError as exc:
             self._say(str(exc))
             return
@@ -525,13 +525,14 @@ class ConsoleApp:
             ghost = moved_body(belief.body, est, f.truth)
             self.pose_error = float(np.linalg.norm(belief.pose.position - f.truth[0]))
         with self.server.atomic():
-            self.scene.update(belief.body, f.reading.belly_forces, part, report, target)
+            forces = belief.belly_forces(f.reading)  # measured, else estimated from the servos
+            self.scene.update(belief.body, forces, part, report, target)
             self.scene.update_truth(ghost, bool(self.show_ghost.value))
             if self.knowledge == "onboard":
                 self.scene.update_map(f.ground)
         self._frames += 1
         self._t.append(f.t)
-        fb = f.reading.belly_forces
+        fb = belief.belly_forces(f.reading)
         self._belly.append(math.nan if fb is None else float(np.sum(fb)))
         self._dc.append(f.d_c)
 
@@ -545,12 +546,15 @@ class ConsoleApp:
                 state = f"ended ({st.ended})" + ("; Reset starts a new run" if st.ended not in (
                     "reset", "quit") else "")  # fmt: skip
             rb = st.reading.belly_forces if st.reading is not None else None
+            loads = st.belief.loads if st.belief is not None else None
             if st.reading is None:
                 belly = "belly force – N"
-            elif rb is None:
-                belly = "no belly sensors"
-            else:
+            elif rb is not None:
                 belly = f"belly force {float(np.sum(rb)):.1f} N"
+            elif loads is not None:
+                belly = f"belly load {loads.belly_load:.1f} N (estimated from the servos)"
+            else:
+                belly = "no belly sensors"
             stop = "**E-STOP** (Release to drive again) · " if st.estopped else ""
             self.status_md.content = (
                 f"{stop}**t = {st.t:.2f} s** · real-time factor {st.real_time_factor:.2f} "

@@ -203,8 +203,9 @@ def support_check(
 
     Wheels: the lowest point of each wheel disc of the believed body within
     ``wheel_contact_tolerance`` of the height map (or over ground the map does not
-    know); links: belly force above ``belly_contact_force`` (none without belly
-    sensors, :func:`~snakeshape.drivers.field.link_contacts`); the end wheels reach the
+    know); links: belly force above ``belly_contact_force``, measured or, without belly
+    sensors, estimated from the servos (:meth:`~snakeshape.knowledge.Belief.belly_forces`;
+    none when neither is known); the end wheels reach the
     ground within ``planner.end_wheel_reach``; the head's attitude from the pose estimate.
     """
     # the rule of drivers.field.estimate_contacts, with one look-up of the map for both
@@ -215,7 +216,7 @@ def support_check(
         unknown = np.isnan(h)
         wheel = (above < settings.wheel_contact_tolerance) | unknown
         reach = (above < settings.planner.end_wheel_reach) | unknown
-    link = link_contacts(robot, reading.belly_forces, settings.belly_contact_force)
+    link = link_contacts(robot, belief.belly_forces(reading), settings.belly_contact_force)
     return SupportCheck(wheel, link, quat_from_matrix(belief.pose.rotation), reach)
 
 
@@ -388,7 +389,11 @@ class ConsoleDriver:
             return HOLD
         assert self.belief is not None
         rep = self.detector.update(
-            self.travel.commanded, self.travel.distance, reading, self.belief.pose.roll
+            self.travel.commanded,
+            self.travel.distance,
+            reading,
+            self.belief.pose.roll,
+            self.belief.loads,
         )
         self._samples += 1
         if rep is not None:

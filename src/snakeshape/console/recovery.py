@@ -180,14 +180,17 @@ class RecoveryDesk:
         return summary
 
     def stuck_points(self, report_points: tuple[StuckPoint, ...], reading: Reading,
-                     belly_force: float) -> tuple[StuckPoint, ...]:  # fmt: skip
-        """The detector's stuck points, or the loaded links of this reading (none on a
-        robot without belly sensors: the location is unknown)."""
+                     belly_force: float, belief: Belief | None = None,
+                     ) -> tuple[StuckPoint, ...]:  # fmt: skip
+        """The detector's stuck points, or the loaded links of this period: measured
+        (belly sensors) or estimated from the servos' torques (the belief's loads);
+        none when neither is known (the location is unknown)."""
         if report_points:
             return report_points
-        if reading.belly_forces is None:
+        forces = reading.belly_forces if belief is None else belief.belly_forces(reading)
+        if forces is None:
             return ()
-        return locate_stuck_points(reading.belly_forces, belly_force)
+        return locate_stuck_points(forces, belly_force)
 
     def suggest(
         self,
@@ -201,10 +204,10 @@ class RecoveryDesk:
         World-up from the pose estimate; ``support``: the contacts now (the planner's
         static stability check, as in the field supervisor)."""
         if not points:
-            if reading.belly_forces is None:
+            if belief.belly_forces(reading) is None:
                 raise SnakeshapeError(
-                    "suggest: the stuck point's location is unknown (no belly sensors); "
-                    "choose the wheels by hand"
+                    "suggest: the stuck point's location is unknown (no belly sensors "
+                    "and no load estimate); choose the wheels by hand"
                 )
             raise SnakeshapeError("suggest: no stuck point detected (no link carries load)")
         psi = measured_shape(self.robot, reading)
