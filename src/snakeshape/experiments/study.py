@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from snakeshape.autonomy.stuck import StuckRule
 from snakeshape.drivers.settings import METHODS, check_knowledge, check_method
 from snakeshape.errors import SimulationError, SnakeshapeError
 from snakeshape.experiments.backends import Done, Progress, check_backend, make_backend, run_tasks
@@ -100,6 +101,14 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     m["seed"] = spec.seed
     m["arm"] = spec.method
     return m
+
+
+def load_scenario_rule(data: dict[str, Any], name: str) -> Any:
+    """The stuck rule of a field scenario document (the ROC's marked threshold)."""
+    from snakeshape.experiments.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(data, name)
+    return sc.autonomy.rule if sc.autonomy is not None else StuckRule()
 
 
 def with_belly_sensors(data: dict[str, Any], on: bool) -> dict[str, Any]:
@@ -262,7 +271,7 @@ def run_study(
     ``summary.json``, ``summary.md``, ``trials.csv``, ``study.png``. Every input is
     checked before anything is created. ``belly_sensors``: give the scenario's robot
     belly sensors (True) or take them away (False); None: as the scenario says."""
-    from snakeshape.experiments.study_figure import study_figure
+    from snakeshape.experiments.study_figure import roc_figure, study_figure
     from snakeshape.experiments.tables import study_rows, summary_table, write_table
 
     if isinstance(trials, bool) or not isinstance(trials, int) or trials <= 0:
@@ -296,6 +305,7 @@ def run_study(
     (out / "summary.md").write_text(summary_table(summary), encoding="utf-8")
     write_table(out / "trials", study_rows(results))
     study_figure(out / "study.png", summary)
+    roc_figure(out / "roc.png", summary, threshold=load_scenario_rule(data, name).belly_share)
     from snakeshape.report.html import write_study_page
 
     write_study_page(summary, out, out / "trials")

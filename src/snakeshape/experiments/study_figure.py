@@ -90,3 +90,46 @@ def sweep_figure(
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     _save(fig, path)
+
+
+def roc_points(roc: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(thresholds, true-positive rates, false-positive rates) from a detector's summed
+    ROC bins (``observers.stuck_labels``): a period counts as an alarm at threshold θ
+    when its statistic is at least θ (the bin's lower edge)."""
+    edges = np.asarray(roc["bins"], dtype=float)[:-1]
+    pos = np.asarray(roc["pos"], dtype=float)
+    neg = np.asarray(roc["neg"], dtype=float)
+    tp = np.cumsum(pos[::-1])[::-1]  # periods at or above each lower edge
+    fp = np.cumsum(neg[::-1])[::-1]
+    tpr = tp / pos.sum() if pos.sum() else np.full(len(edges), np.nan)
+    fpr = fp / neg.sum() if neg.sum() else np.full(len(edges), np.nan)
+    return edges, tpr, fpr
+
+
+def roc_figure(path: Path, summary: Mapping[str, Any], threshold: float | None = None) -> bool:
+    """The stuck detector's period-level ROC over its statistic, per arm that has one
+    (True when written); ``threshold`` marks the rule's setting."""
+    per = summary["per_method"]
+    arms = [m for m in per if (per[m].get("stuck_detection") or {}).get("roc")]
+    if not arms:
+        return False
+    fig = Figure(figsize=(4.6, 4.0))
+    ax = fig.add_subplot()
+    for m in arms:
+        edges, tpr, fpr = roc_points(per[m]["stuck_detection"]["roc"])
+        ax.plot(fpr, tpr, "-", color=method_color(m.split("@")[0]), label=m)
+        if threshold is not None:
+            i = int(np.clip(np.searchsorted(edges, threshold), 0, len(edges) - 1))
+            ax.plot([fpr[i]], [tpr[i]], "o", color="k")
+            ax.annotate(f"θ = {edges[i]:.2f}", (fpr[i], tpr[i]), textcoords="offset points",
+                        xytext=(6, -12), fontsize=8)  # fmt: skip
+    ax.plot([0, 1], [0, 1], ":", color="#999999", lw=0.8)
+    ax.set_xlabel("false-positive rate (shape-shift periods not stuck)")
+    ax.set_ylabel("true-positive rate (stuck periods)")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f"stuck detector ROC, {summary.get('scenario', '')}", fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    _save(fig, path)
+    return True
