@@ -16,6 +16,7 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
     from snakeshape.control.local_control import LocalSettings
     from snakeshape.drivers.operator import OperatorSettings
     from snakeshape.drivers.settings import AutonomySettings
+    from snakeshape.estimation.loads import LoadSettings
     from snakeshape.estimation.odometry import EstimatorSettings
     from snakeshape.experiments import scenario as sc
     from snakeshape.kinematics.robot import RobotParams
@@ -62,6 +63,7 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
         ("`[sensors.servo]`", ServoSpec),
         ("`[mapping]`", MapSettings),
         ("`[estimator]`", EstimatorSettings),
+        ("`[loads]`", LoadSettings),
     ]
 
 
