@@ -77,9 +77,11 @@ def test_bad_rule():
         StuckRule(progress_ratio=1.5)
 
 
-def _stuck_initial_reports(belly_sensors: bool) -> tuple[list, Reading]:
+def _stuck_initial_reports(belly_sensors: bool, loads: bool = False) -> tuple[list, Reading]:
     """The detector's reports over 3 s of pushing at the twin's Exp. 4.1 start, and the
-    last reading."""
+    last reading; ``loads``: feed it the contact loads estimated from the servos."""
+    from snakeshape.estimation.loads import LoadEstimator
+    from snakeshape.kinematics.robot import forward_kinematics
     from snakeshape.control.controller import SnakeController
     from snakeshape.experiments.scenario import load_scenario
     from snakeshape.sim.twin import MujocoRobot
@@ -90,14 +92,24 @@ def _stuck_initial_reports(belly_sensors: bool) -> tuple[list, Reading]:
     tw.settle(1.0)
     ctl = SnakeController(robot)
     det = StuckDetector()
+    est = LoadEstimator(robot, sc.loads)
+    kt = sc.sensors.resolved().servo.joint_torque_constant
     x0 = tw.joint_points()[0, 0]
     reports = []
     for k in range(1, 61):
         cmd = ctl.step(tw.read().joint_angles, 0.05)
         tw.send(cmd.joint_targets, cmd.wheel_speeds)
         tw.advance()
+        r = tw.read()
         roll = float(tw.roll_angles()[0])  # the detector's rule, fed the true pose here
-        rep = det.update(0.0025 * k, tw.joint_points()[0, 0] - x0, tw.read(), roll)
+        p, R = tw.true_head_pose()
+        body = forward_kinematics(robot, r.joint_angles, p, R)
+        est_loads = (
+            est.estimate(body, r.joint_currents * kt, r.wheel_torques, sc.terrain)
+            if loads
+            else None
+        )
+        rep = det.update(0.0025 * k, tw.joint_points()[0, 0] - x0, r, roll, est_loads)
         if rep is not None:
             reports.append(rep)
     return reports, tw.read()
@@ -120,6 +132,18 @@ def test_stuck_initial_without_belly_sensors_is_not_seen_by_the_rule():
     assert reports == [] and r.belly_forces is None
     assert float(np.max(np.abs(r.wheel_torques[:8]))) < 0.1 * r.wheel_torque_limit
     assert set(np.argsort(-np.abs(r.joint_currents))[:2]) == {7, 9}
+
+
+def test_stuck_initial_without_belly_sensors_is_located_from_the_servos():
+    """The same robot with the loads estimated from its servos' torques: high-centred
+    within the share window, at the place the touch sensors would name (wheels 4-5),
+    and the detector's score above its threshold."""
+    reports, r = _stuck_initial_reports(False, loads=True)
+    assert r.belly_forces is None and reports
+    first = reports[0]
+    pushed = first.time - 1.0  # the reading's clock includes the 1 s settle
+    assert pushed <= StuckRule().share_window + 0.1 + 1e-9
+    assert [(p.front_wheel, p.rear_wheel) for p in first.points] == [(4, 5)]
 
 
 def test_locate_stuck_points_refuses_a_robot_without_belly_sensors():
