@@ -80,10 +80,10 @@ def test_bad_rule():
 def _stuck_initial_reports(belly_sensors: bool, loads: bool = False) -> tuple[list, Reading]:
     """The detector's reports over 3 s of pushing at the twin's Exp. 4.1 start, and the
     last reading; ``loads``: feed it the contact loads estimated from the servos."""
-    from snakeshape.estimation.loads import LoadEstimator
-    from snakeshape.kinematics.robot import forward_kinematics
     from snakeshape.control.controller import SnakeController
+    from snakeshape.estimation.loads import LoadEstimator
     from snakeshape.experiments.scenario import load_scenario
+    from snakeshape.kinematics.robot import forward_kinematics
     from snakeshape.sim.twin import MujocoRobot
 
     sc = load_scenario("stuck-initial")
