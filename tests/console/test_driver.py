@@ -608,3 +608,13 @@ def test_the_session_e_stop_reaches_the_driver_and_a_real_robot(tmp_path):
     cmd = session.commands.get_nowait()
     assert isinstance(cmd, EStop) and cmd.source == "E-STOP button, tab 1"
     assert asked == ["console: E-STOP button, tab 1"]
+
+
+def test_console_seed_is_for_field_scenarios(capsys):
+    pytest.importorskip("viser")
+    from snakeshape.cli import main
+
+    assert main(["console", "flat", "--seed", "3"]) == 2
+    assert "--seed applies to field scenarios, not flat" in capsys.readouterr().err
+    assert main(["console", "step-field", "--seed", "-1"]) == 2
+    assert "--seed must be an integer ≥ 0" in capsys.readouterr().err

@@ -65,6 +65,14 @@ def _cmd_console(args: argparse.Namespace) -> int:
 
         check_knowledge(args.knowledge)
     scenario = load_scenario(args.scenario or "stuck-initial")
+    if args.seed is not None:
+        from snakeshape.experiments.seeding import field_scenario
+
+        if args.seed < 0:
+            raise SnakeshapeError(f"--seed must be an integer ≥ 0, got {args.seed}")
+        if scenario.autonomy is None:
+            raise SnakeshapeError(f"--seed applies to field scenarios, not {scenario.name}")
+        scenario = field_scenario(scenario, args.seed)
     hw = None
     if args.hardware is not None:
         if args.replay is not None:
@@ -114,6 +122,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(exact terrain and pose: an upper bound) | blind (flat ground assumed); "
                         "default: the scenario's [autonomy] knowledge, else onboard")  # fmt: skip
     c.add_argument("--replay", metavar="DIR", help="replay DIR/log.csv with a time slider")
+    c.add_argument("--seed", type=int, help="field scenarios: the field's seed")
     c.add_argument("--hardware", metavar="HW.toml",
                    help="drive the Dynamixel servos described by this hardware file")  # fmt: skip
     c.add_argument("--serial-port", help="serial port (overrides the hardware file's)")

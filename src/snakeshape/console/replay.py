@@ -233,7 +233,13 @@ class ReplayApp:
         return self.served.url
 
     def _on_slider(self, event: Any) -> None:
-        self.show(float(self.slider.value))
+        t = self.record.t
+        v = float(self.slider.value)
+        clamped = min(max(v, float(t[0])), float(t[-1])) if math.isfinite(v) else float(t[0])
+        if clamped != v:  # a typed time outside the log: back to its edge
+            self.slider.value = clamped
+            return  # the slider's own callback draws that frame
+        self.show(clamped)
 
     def _on_play(self, event: Any) -> None:
         self.playing = event.target.value == "Play"
