@@ -21,7 +21,7 @@ from snakeshape.kinematics.track import CurvatureTrack
 from snakeshape.loop import Driver, HeadCommand, Observer, run_loop
 from snakeshape.results import Cause, EventKind, Outcome, RunMetrics
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 __all__ = [
     "Cause",
