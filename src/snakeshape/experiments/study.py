@@ -384,7 +384,7 @@ def detection_summary(rs: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The stuck detector against the ground-truth labels over a method's trials: recall
     and precision over all episodes and alarms (95 % Wilson intervals), detection delay,
     location within one link, and the summed ROC bins (``observers.stuck_labels``)."""
-    det = [r.get("stuck_detection") for r in rs if r.get("stuck_detection")]
+    det: list[dict[str, Any]] = [r["stuck_detection"] for r in rs if r.get("stuck_detection")]
     if not det:
         return None
     episodes = sum(d["episodes"] for d in det)
