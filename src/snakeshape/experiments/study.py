@@ -393,7 +393,7 @@ def detection_summary(rs: list[dict[str, Any]]) -> dict[str, Any] | None:
     true_alarms = sum(d["true_alarms"] for d in det)
     delays = [x for d in det for x in d["delays_s"]]
     loc = [x for d in det for x in d["location_errors_links"]]
-    roc = [d.get("roc") for d in det if d.get("roc")]
+    roc: list[dict[str, Any]] = [d["roc"] for d in det if d.get("roc")]
 
     def rate(k: int, n: int) -> dict[str, Any]:
         ci = wilson(k, n)
