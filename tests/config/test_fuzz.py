@@ -154,3 +154,51 @@ def test_random_bytes_as_files(raw):
         for load in (load_curve_spec, load_preview_spec, RobotParams.load_toml,
                      lambda q: load_scenario(str(q))):  # fmt: skip
             _accepts(load, p)
+
+
+# ------------------------------------------------- the complement: valid input is accepted
+def test_every_shipped_document_is_accepted():
+    """The loaders accept what the project ships (a loader refusing everything fails)."""
+    for name, doc in SEEDS:
+        LOADERS[name](copy.deepcopy(doc))
+
+
+def _in_bounds(key: str):
+    b = BOUNDS[key]
+    if isinstance(b.lo, int) and isinstance(b.hi, int):
+        return st.integers(int(b.lo), int(b.hi))
+    return st.floats(float(b.lo), float(b.hi), allow_nan=False, allow_infinity=False)
+
+
+ROBOT_KEYS = ("n_wheels", "link_length", "yaw_limit", "pitch_limit", "wheel_radius",
+              "wheel_offset", "joint_speed_limit")  # fmt: skip
+robot_documents = st.fixed_dictionaries(
+    {k: _in_bounds(f"RobotParams.{k}") for k in ROBOT_KEYS}
+    | {"belly_sensors": st.booleans(), "name": st.text(max_size=20)}
+)
+
+
+@fast(150)
+@given(robot_documents)
+def test_valid_robot_documents_are_accepted_and_round_trip(doc):
+    """Any robot table within the documented bounds loads, keeps its values, and its
+    ``to_dict`` loads back to the same robot."""
+    r = read_robot(copy.deepcopy(doc))
+    for k, v in doc.items():
+        assert getattr(r, k) == v
+    assert read_robot(r.to_dict()) == r
+
+
+AUTONOMY_KEYS = ("time_limit", "max_recoveries", "local_duration", "blank_after_resume",
+                 "max_rightings", "tip_hold")  # fmt: skip
+autonomy_documents = st.fixed_dictionaries(
+    {}, optional={k: _in_bounds(f"AutonomySettings.{k}") for k in AUTONOMY_KEYS}
+)
+
+
+@fast(150)
+@given(autonomy_documents)
+def test_valid_autonomy_tables_are_accepted_with_their_values(doc):
+    s = autonomy_settings_from_table(copy.deepcopy(doc))
+    for k, v in doc.items():
+        assert getattr(s, k) == v
