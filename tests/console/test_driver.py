@@ -281,15 +281,25 @@ def test_pause_holds_the_loop_until_step_or_run(sc):
         def close(self, error):
             pass
 
+    def wait_for(cond, what):  # on state, with a margin for a loaded machine
+        deadline = time.monotonic() + 30.0
+        while not cond():
+            assert time.monotonic() < deadline, what
+            time.sleep(0.01)
+
     th = threading.Thread(target=run_loop, args=(twin, ctl, d, [Count()], 1000), daemon=True)
     th.start()
-    time.sleep(0.5)
+    wait_for(lambda: len(steps) >= 2 and d.status is not None and d.status.paused, "2 steps")
+    # a command applied while paused proves the loop is in its hold, not between periods
+    held = HeadCommand(0.02)
+    q.put(SetHead(held))
+    wait_for(lambda: d.head == held, "the paused driver to apply a command")
     assert steps == [1, 2] and d.status.paused
     q.put(Run())
-    time.sleep(0.2)
+    wait_for(lambda: len(steps) > 2, "periods after Run")
     q.put(Quit())
-    th.join(5.0)
-    assert not th.is_alive() and len(steps) > 2
+    th.join(30.0)
+    assert not th.is_alive()
 
 
 def test_pacing_follows_speed(sc):
