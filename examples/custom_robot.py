@@ -6,6 +6,7 @@ Run: python examples/custom_robot.py   (the twin part needs: pip install -e .[si
 import math
 
 from snakeshape import Constant, Curve, RobotParams, fit_error, joint_angles
+from snakeshape.config.specs import save_robot_toml
 
 robot = RobotParams(
     n_wheels=6,
@@ -17,7 +18,7 @@ robot = RobotParams(
     joint_speed_limit=3.0,
     name="six-wheeler",
 )
-robot.save_toml("six-wheeler.toml")  # reload with RobotParams.load_toml(...)
+save_robot_toml(robot, "six-wheeler.toml")  # reload: snakeshape.config.specs.load_robot_toml
 print(
     "largest constant curvatures the limits allow:",
     f"κ_y {robot.max_yaw_curvature:.2f} /m, κ_p {robot.max_pitch_curvature:.2f} /m",

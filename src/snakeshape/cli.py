@@ -216,7 +216,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_model(args: argparse.Namespace) -> int:
-    from snakeshape.kinematics.robot import robot_from_spec
+    from snakeshape.config.specs import load_robot_toml, robot_from_spec
     from snakeshape.sim.model import build_mjcf
 
     if args.scenario and args.robot:
@@ -229,9 +229,7 @@ def _cmd_export_model(args: argparse.Namespace) -> int:
         sc = load_scenario(args.scenario)
         xml = build_mjcf(sc.robot, sc.sim, sc.terrain, sc.head_position, sc.head_yaw, sc.head_roll)
     else:
-        from snakeshape.kinematics.robot import RobotParams
-
-        robot = RobotParams.load_toml(args.robot) if args.robot else robot_from_spec(None)
+        robot = load_robot_toml(args.robot) if args.robot else robot_from_spec(None)
         xml = build_mjcf(robot)
     out = Path(args.out)
     try:

@@ -1,6 +1,6 @@
 from pathlib import Path
 
-from snakeshape.config.doc import key_tables
+from snakeshape.experiments.config_doc import key_tables
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "configuration.md"
 

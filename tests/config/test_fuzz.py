@@ -18,6 +18,7 @@ from snakeshape.config.specs import (
     curve_spec_from_dict,
     load_curve_spec,
     load_preview_spec,
+    load_robot_toml,
     preview_spec_from_dict,
     read_robot,
 )
@@ -151,7 +152,7 @@ def test_random_bytes_as_files(raw):
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "f.toml"
         p.write_bytes(raw)
-        for load in (load_curve_spec, load_preview_spec, RobotParams.load_toml,
+        for load in (load_curve_spec, load_preview_spec, load_robot_toml,
                      lambda q: load_scenario(str(q))):  # fmt: skip
             _accepts(load, p)
 

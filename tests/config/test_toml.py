@@ -1,11 +1,10 @@
 import pytest
 
 from snakeshape.cli import main
-from snakeshape.config.specs import load_curve_spec, load_preview_spec
+from snakeshape.config.specs import load_curve_spec, load_preview_spec, load_robot_toml
 from snakeshape.config.toml import MAX_FILE_BYTES, load_toml_file
 from snakeshape.errors import ConfigError
 from snakeshape.experiments.scenario import load_scenario
-from snakeshape.kinematics.robot import RobotParams
 
 GOOD = "[[segments]]\nlength = 1.0\n"
 
@@ -49,7 +48,7 @@ CASES = {
 }
 
 
-LOADERS = [load_toml_file, load_curve_spec, load_preview_spec, RobotParams.load_toml,
+LOADERS = [load_toml_file, load_curve_spec, load_preview_spec, load_robot_toml,
            lambda p: load_scenario(str(p))]  # fmt: skip
 
 

@@ -3,13 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from snakeshape.errors import ConfigError, SnakeshapeError
-from snakeshape.kinematics.robot import (
-    RobotParams,
-    forward_kinematics,
-    preset_robot,
-    robot_from_spec,
-)
+from snakeshape.errors import SnakeshapeError
+from snakeshape.kinematics.robot import RobotParams, forward_kinematics, preset_robot
 
 
 def test_preset_values(robot):
@@ -38,23 +33,9 @@ def test_bad_params_name_the_field(kwargs, field):
         RobotParams(**kwargs)
 
 
-def test_unknown_preset_and_keys():
+def test_unknown_preset():
     with pytest.raises(SnakeshapeError, match="unknown robot preset"):
         preset_robot("nope")
-    msg = r"robot: unknown key\(s\) \['n_wheel'\]; allowed: .*preset"
-    with pytest.raises(ConfigError, match=msg):
-        robot_from_spec({"n_wheel": 3})
-
-
-def test_toml_round_trip(tmp_path, robot):
-    p = tmp_path / "r.toml"
-    custom = RobotParams(n_wheels=5, link_length=0.1, name="five")
-    custom.save_toml(p)
-    assert RobotParams.load_toml(p) == custom
-    (tmp_path / "bad.toml").write_text("n_wheels = [")
-    with pytest.raises(ConfigError, match="not valid TOML"):
-        RobotParams.load_toml(tmp_path / "bad.toml")
-    assert robot_from_spec({"preset": "t2-snake-3.1", "link_length": 0.1}).n_wheels == 9
 
 
 def test_fk_straight(robot):

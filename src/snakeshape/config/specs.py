@@ -38,6 +38,24 @@ DEFAULT_PRESET = "t2-snake-3.1"
 
 
 # ------------------------------------------------------------------ robot
+def robot_from_spec(value: Any) -> RobotParams:
+    """A spec's ``robot`` entry: a preset name or a table (optionally with ``preset``)."""
+    return read_robot(value)
+
+
+def load_robot_toml(path: str | Path) -> RobotParams:
+    """Read a robot TOML file (a robot table at the top level); errors name the file."""
+    data = load_toml_file(path)
+    return in_file(str(path), lambda: read_robot(data, ""))
+
+
+def save_robot_toml(robot: RobotParams, path: str | Path) -> None:
+    """Write ``robot`` as a robot TOML file (:func:`load_robot_toml` reads it back)."""
+    import tomli_w
+
+    Path(path).write_text(tomli_w.dumps(robot.to_dict()))
+
+
 def read_robot(value: Any, where: str = "robot") -> RobotParams:
     """A ``robot`` entry: absent (the T² Snake-3.1), a preset name, or a table.
 

@@ -137,11 +137,18 @@ class SnakeController:
 
     def resume_shape_shift(self) -> None:
         """Rebuild the curve from the commanded shape (Eq. 17) and resume shape shift."""
-        track = reconstruct_track(self.robot, self.psi_cmd, self.shape_shift.s_head)
-        self.shape_shift.reset(track, self.shape_shift.s_head)
+        self.rebuild_curve(self.psi_cmd)
         self.mode = Mode.SHAPE_SHIFT
         self.local = None
         self.part = None
+
+    def rebuild_curve(self, psi: ArrayLike) -> None:
+        """Shape shift's curve rebuilt (Eq. 17) from joint angles ``psi`` at the present
+        head position: with ``v_c = 0`` the next command is exactly ``psi`` (a motion
+        outside the controller, e.g. self-righting, hands the body back this way)."""
+        q = check_joint_vector(self.robot, psi, "psi")
+        ss = self.shape_shift
+        ss.reset(reconstruct_track(self.robot, q, ss.s_head), ss.s_head)
 
     # ------------------------------------------------------------------- step
     def step(

@@ -61,7 +61,6 @@ from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.drivers.operator import MapOperator
 from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
 from snakeshape.interface import Reading
-from snakeshape.kinematics.reconstruct import reconstruct_track
 from snakeshape.kinematics.robot import BodyPose, RobotParams
 from snakeshape.kinematics.so3 import quat_from_matrix
 from snakeshape.knowledge.belief import Belief, KnowledgeSource
@@ -398,8 +397,7 @@ class FieldSupervisor:
             return self._hold(HOLD)
         # v_c = 0 on a curve rebuilt (Eq. 17) from the motion's joint targets: the
         # controller sends exactly q, wheels still
-        ss = ctl.shape_shift
-        ss.reset(reconstruct_track(self.robot, q, ss.s_head), ss.s_head)
+        ctl.rebuild_curve(q)
         return self._hold(HOLD)
 
     def _suspend_odometry(self, on: bool) -> None:

@@ -17,15 +17,12 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import tomli_w
 from numpy.typing import ArrayLike
 
-from snakeshape.config.toml import load_toml_file
-from snakeshape.errors import ConfigError, SnakeshapeError, require_positive
+from snakeshape.errors import SnakeshapeError, require_positive
 
 
 @dataclass(frozen=True)
@@ -109,30 +106,9 @@ class RobotParams:
         """Largest constant κ_p whose Eq. 3 angle stays in the limit: ``pitch_limit / 2l``."""
         return self.pitch_limit / (2.0 * self.link_length)
 
-    # ------------------------------------------------------------------ TOML
     def to_dict(self) -> dict[str, Any]:
+        """The parameters as a robot table (read back by ``snakeshape.config.specs.read_robot``)."""
         return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> RobotParams:
-        """Build from a robot table (see :func:`snakeshape.config.specs.read_robot`)."""
-        from snakeshape.config.specs import read_robot
-
-        if not isinstance(data, dict):
-            raise ConfigError(f"robot must be a table or a preset name, got {data!r}")
-        return read_robot(data)
-
-    def save_toml(self, path: str | Path) -> None:
-        Path(path).write_text(tomli_w.dumps(self.to_dict()))
-
-    @classmethod
-    def load_toml(cls, path: str | Path) -> RobotParams:
-        """Read a robot TOML file (a robot table at the top level)."""
-        from snakeshape.config.reader import in_file
-        from snakeshape.config.specs import read_robot
-
-        data = load_toml_file(path)
-        return in_file(str(path), lambda: read_robot(data, ""))
 
 
 PRESETS: dict[str, RobotParams] = {
@@ -150,13 +126,6 @@ def preset_robot(name: str) -> RobotParams:
         raise SnakeshapeError(
             f"unknown robot preset {name!r}; known presets: {sorted(PRESETS)}"
         ) from None
-
-
-def robot_from_spec(value: Any) -> RobotParams:
-    """A spec's ``robot`` entry: a preset name or a table (optionally with ``preset``)."""
-    from snakeshape.config.specs import read_robot
-
-    return read_robot(value)
 
 
 class BodyPose(NamedTuple):
