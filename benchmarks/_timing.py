@@ -21,7 +21,15 @@ def per_call_us(fns: dict[str, Callable[[], object]], number: int = 200, repeat:
     return {k: sorted(v)[len(v) // 2] for k, v in samples.items()}
 
 
+def environment_line() -> str:
+    """The control backend and versions the timings were measured with."""
+    from snakeshape.results import environment
+
+    return ", ".join(f"{k} {v}" for k, v in environment().items())
+
+
 def report(title: str, results: dict[str, float], baseline: str) -> None:
+    print(f"environment: {environment_line()}")
     print(title)
     base = results[baseline]
     for name, us in results.items():

@@ -80,3 +80,22 @@ def test_prepare_out(tmp_path):
     (tmp_path / "f").write_text("")
     with pytest.raises(SnakeshapeError, match="cannot create folder"):
         prepare_out(tmp_path / "f" / "z")
+
+
+def test_runs_record_their_environment(tmp_path):
+    """metrics.json says which control backend and versions made the figures."""
+    import importlib.util
+    import json
+
+    import pytest
+
+    pytest.importorskip("mujoco")
+    from snakeshape.control import kernels
+    from snakeshape.experiments.runner import run_scenario
+    from snakeshape.experiments.scenario import load_scenario
+
+    run_scenario(load_scenario("flat"), tmp_path, video=False)
+    env = json.loads((tmp_path / "metrics.json").read_text())["environment"]
+    assert env["control_backend"] == ("numba" if kernels.AVAILABLE else "numpy")
+    assert env["numpy"] and env["snakeshape"]
+    assert (env["numba"] is not None) == (importlib.util.find_spec("numba") is not None)

@@ -278,3 +278,24 @@ class RunMetrics:
 _NESTED = ("phases", "events", "episodes", "local", "extra")
 _DERIVED = ("recovered", "crossed", "stuck_events", "recoveries", "real_time_factor")
 _LOCAL_KEYS = tuple(f.name for f in dataclasses.fields(LocalMetrics))
+
+
+def environment() -> dict[str, Any]:
+    """What a run's figures depend on beyond its inputs: the control backend and versions."""
+    import importlib.metadata as md
+
+    from snakeshape.control import kernels
+
+    def version(name: str) -> str | None:
+        try:
+            return md.version(name)
+        except md.PackageNotFoundError:
+            return None
+
+    return {
+        "control_backend": "numba" if kernels.AVAILABLE else "numpy",
+        "numpy": version("numpy"),
+        "mujoco": version("mujoco"),
+        "numba": version("numba"),
+        "snakeshape": version("snakeshape"),
+    }

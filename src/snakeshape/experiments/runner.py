@@ -41,7 +41,7 @@ from snakeshape.loop import HeadCommand, Observer, PhaseSpan, run_loop
 from snakeshape.observers.log import RunLog
 from snakeshape.observers.perception import PerceptionEvaluation
 from snakeshape.observers.stuck_labels import StuckEvaluation
-from snakeshape.results import Cause, Outcome, RunMetrics, describe_error
+from snakeshape.results import Cause, Outcome, RunMetrics, describe_error, environment
 from snakeshape.sim.oracle import OracleKnowledge
 from snakeshape.sim.terrain import Terrain
 from snakeshape.sim.twin import MujocoRobot
@@ -164,27 +164,6 @@ def judge_crossing(twin: Any, goal_x: float) -> bool:
     if not isinstance(twin, GroundTruth):
         return True
     return bool(twin.joint_points()[-1, 0] > goal_x)
-
-
-def environment() -> dict[str, Any]:
-    """What a run's figures depend on beyond its inputs: the control backend and versions."""
-    import importlib.metadata as md
-
-    from snakeshape.control import kernels
-
-    def version(name: str) -> str | None:
-        try:
-            return md.version(name)
-        except md.PackageNotFoundError:
-            return None
-
-    return {
-        "control_backend": "numba" if kernels.AVAILABLE else "numpy",
-        "numpy": version("numpy"),
-        "mujoco": version("mujoco"),
-        "numba": version("numba"),
-        "snakeshape": version("snakeshape"),
-    }
 
 
 def hardware_metrics(robot: Any) -> dict[str, Any]:
