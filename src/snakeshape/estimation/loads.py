@@ -147,31 +147,45 @@ class LoadEstimator:
         self._tail_mass = self._link_of_mass[None, :] >= joints[:, None] + 1
         self._tail_support = self._link_of_support[None, :] >= joints[:, None] + 1
         self._tail_traction = pair_link[None, 1:] >= joints[:, None] + 1
+        self._yaw = (joints % 2 == 1)[:, None]
+        # the least-squares system, sized once: joint rows, 3 equilibrium rows, and the
+        # prior's ridge rows (constant) on the links' forces
+        ns = n + 1 + nl
+        self._rows = np.zeros((nj + 3 + nl, ns))
+        self._rows[nj] = 1.0 / s.force_sigma
+        self._rows[nj + 3 :, n + 1 :] = np.eye(nl) / s.belly_prior
+        self._rhs = np.zeros(nj + 3 + nl)
+        self._keep = np.ones(ns, dtype=bool)
 
     def joint_axes(self, body: BodyPose) -> np.ndarray:
         """Each joint's axis in the world (2n-1, 3): link i's z (yaw) or y (pitch)."""
-        rots, nj = body.link_rotations, self._nj
-        yaw = (np.arange(1, nj + 1) % 2 == 1)[:, None]
-        return np.where(yaw, rots[:nj, :, 2], rots[:nj, :, 1])
-
-    def _torques_of(self, body: BodyPose, tail: np.ndarray, pts: np.ndarray,
-                    forces: np.ndarray) -> np.ndarray:  # fmt: skip
-        """``-Σ_tail ((p - P_i) × F) · a_i`` for forces ``F`` (m, 3) at ``pts`` (m, 3)."""
-        axes, Pj = self.joint_axes(body), body.points[1 : self._nj + 1]
-        lever = np.cross(axes[:, None, :], pts[None, :, :] - Pj[:, None, :])  # a × (p - P)
-        return -np.sum(np.where(tail, np.einsum("ijk,jk->ij", lever, forces), 0.0), axis=1)
+        rots = body.link_rotations[: self._nj]
+        return np.where(self._yaw, rots[:, :, 2], rots[:, :, 1])
 
     def _centres(self, body: BodyPose) -> np.ndarray:
         P, n = body.points, self._n
         return np.vstack([0.5 * (P[:-1] + P[1:]), P[0], P[2 * np.arange(1, n + 1)]])
 
+    @staticmethod
+    def _levers(axes: np.ndarray, joints: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """``a_i × (p - P_i)`` for every joint i and point p (nj, m, 3)."""
+        return np.cross(axes[:, None, :], pts[None, :, :] - joints[:, None, :])
+
+    @staticmethod
+    def _torques(lever: np.ndarray, tail: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """``-Σ_tail ((p - P_i) × F) · a_i = -Σ_tail F · (a_i × (p - P_i))``."""
+        return -np.sum(np.where(tail, np.einsum("ijk,jk->ij", lever, forces), 0.0), axis=1)
+
+    def _gravity(self, axes: np.ndarray, joints: np.ndarray, centres: np.ndarray) -> np.ndarray:
+        f = np.zeros_like(centres)
+        f[:, 2] = -self._mass * GRAVITY
+        return self._torques(self._levers(axes, joints, centres), self._tail_mass, f)
+
     def gravity_torques(self, body: BodyPose) -> np.ndarray:
         """Joint torques that hold the body at ``body`` against gravity alone, the head
         held (2n-1,) [N·m] (what MuJoCo's ``qfrc_bias`` is at rest)."""
-        c = self._centres(body)
-        f = np.zeros_like(c)
-        f[:, 2] = -self._mass * GRAVITY
-        return self._torques_of(body, self._tail_mass, c, f)
+        joints = body.points[1 : self._nj + 1]
+        return self._gravity(self.joint_axes(body), joints, self._centres(body))
 
     def estimate(
         self,
@@ -181,12 +195,13 @@ class LoadEstimator:
         ground: HeightMap | None = None,
     ) -> LoadEstimate:
         """Loads for the body at ``body`` (world frame, z up) with measured torques."""
-        s, n, nl = self.settings, self._n, self._nl
+        s, n, nj = self.settings, self._n, self._nj
         r = self.robot.wheel_radius
         P, rots = body.points, body.link_rotations
-        up = np.array([0.0, 0.0, 1.0])
-        pair_pts = np.vstack([P[0], P[2 * np.arange(1, n + 1)]])
-        pair_low = pair_pts - r * up
+        axes, joints, centres = self.joint_axes(body), P[1 : nj + 1], self._centres(body)
+        pair_pts = centres[self._nl :]  # pair 0 at the head point, pair j at joint 2j
+        pair_low = pair_pts.copy()
+        pair_low[:, 2] -= r
         grounded = self._grounded(pair_pts, pair_low, ground)
         # rolling direction of active pair j: link 2j's x, horizontal
         t = rots[2 * np.arange(1, n + 1) - 1][:, :, 0].copy()
@@ -194,34 +209,33 @@ class LoadEstimator:
         t /= np.maximum(np.linalg.norm(t, axis=1), 1e-9)[:, None]
         tw = np.asarray(wheel_torques, dtype=float).reshape(n, 2)
         traction = (tw.sum(axis=1) / r)[:, None] * t  # (n, 3) forward force on the body
-        tau_g = self.gravity_torques(body)
-        tau_t = self._torques_of(body, self._tail_traction, pair_low[1:], traction)
-        mids = 0.5 * (P[:-1] + P[1:])
-        supports = np.vstack([pair_low, mids - s.belly_depth * up])
-        axes, Pj = self.joint_axes(body), P[1 : self._nj + 1]
-        lever_s = np.cross(axes[:, None, :], supports[None, :, :] - Pj[:, None, :])
-        A = np.where(self._tail_support, -lever_s[:, :, 2], 0.0)  # (nj, n+1+2n)
-        # whole body: Σ f = W; horizontal moments about the head point vanish
-        # (d × f ẑ = f (d_y, -d_x, 0))
-        d_s, d_m = supports - P[0], self._centres(body) - P[0]
+        tau_g = self._gravity(axes, joints, centres)
+        tau_t = self._torques(self._levers(axes, joints, pair_low[1:]), self._tail_traction,
+                              traction)  # fmt: skip
+        supports = np.vstack([pair_low, centres[: self._nl]])
+        supports[n + 1 :, 2] -= s.belly_depth
+        lever_s = self._levers(axes, joints, supports)
+        rows, rhs = self._rows, self._rhs
+        # joint rows: the supports' torques; then Σ f = W and the horizontal moments
+        # about the head point vanish (d × f ẑ = f (d_y, -d_x, 0)); the prior rows stay
+        np.divide(np.where(self._tail_support, -lever_s[:, :, 2], 0.0), s.torque_sigma,
+                  out=rows[:nj])  # fmt: skip
+        d_s, d_m = supports - P[0], centres - P[0]
+        rows[nj + 1] = d_s[:, 1] / s.force_sigma
+        rows[nj + 2] = -d_s[:, 0] / s.force_sigma
         grav = -self._mass * GRAVITY
-        eq = np.vstack([np.ones(len(supports)), d_s[:, 1], -d_s[:, 0]])
         m_g = np.array([np.sum(grav * d_m[:, 1]), -np.sum(grav * d_m[:, 0])])
         m_t = np.cross(pair_low[1:] - P[0], traction).sum(axis=0)[:2]
-        beq = np.array([self.weight, -m_g[0] - m_t[0], -m_g[1] - m_t[1]])
         tau = np.asarray(joint_torques, dtype=float)
-        rows = np.vstack([A / s.torque_sigma, eq / s.force_sigma])
-        rhs = np.concatenate([(tau - tau_g - tau_t) / s.torque_sigma, beq / s.force_sigma])
-        m = len(rhs)
-        prior = np.zeros((nl, len(supports)))  # ridge on the links' forces
-        prior[:, n + 1 :] = np.eye(nl) / s.belly_prior
-        rows = np.vstack([rows, prior])
-        rhs = np.concatenate([rhs, np.zeros(nl)])
-        keep = np.concatenate([grounded, np.ones(nl, dtype=bool)])
+        rhs[:nj] = (tau - tau_g - tau_t) / s.torque_sigma
+        rhs[nj] = self.weight / s.force_sigma
+        rhs[nj + 1 : nj + 3] = (-m_g - m_t) / s.force_sigma
+        keep = self._keep
+        keep[: n + 1] = grounded
         f = np.zeros(len(supports))
         f[keep], _ = nnls(rows[:, keep], rhs)
-        fit = rows[:m] @ f - rhs[:m]
-        res = float(np.linalg.norm(fit))
+        m = nj + 3  # the fit: joint and equilibrium rows, not the prior's
+        res = float(np.linalg.norm(rows[:m] @ f - rhs[:m]))
         wheels, belly = f[: n + 1], f[n + 1 :]
         carried = float(np.sum(wheels[1:]))
         ratio = math.nan
