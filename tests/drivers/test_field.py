@@ -156,6 +156,9 @@ def test_without_belly_sensors_the_servos_locate_the_stuck_point(tmp_path):
     p0 = m.episodes[0].points[0]
     assert (p0.front_wheel, p0.rear_wheel) == (5, 6)
     assert m.extra["contact_estimate"].endswith("(no belly sensors)")
+    det = m.extra["stuck_detection"]  # the labels from the twin's touch sensors
+    assert det["episodes"] >= 1 and det["detected"] >= 1 and det["true_alarms"] >= 1
+    assert min(det["delays_s"]) <= 1.0 and min(det["location_errors_links"]) <= 1
     assert np.nanmax(res.log.column("belly_force_N")) > 4.0  # the box, as ground truth
     assert np.isfinite(res.log.column("joint_current2")).all()
     assert not link_contacts(ROBOT, None, 0.5).any()

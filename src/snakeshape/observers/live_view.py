@@ -88,11 +88,7 @@ class LiveView(RosTopics):
         """The address to give Foxglove (with the access token behind the gate)."""
         if self.gate is not None:
             return self.gate.url(scheme="ws")
-        return f"ws://{self.server_host}:{self.server.port}"
-
-    @property
-    def server_host(self) -> str:
-        return "127.0.0.1" if self.gate is not None else "localhost"
+        return f"ws://localhost:{self.server.port}"
 
     def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
         super().start(robot, controller, reading)

@@ -69,7 +69,6 @@ class StuckEvaluation:
         self._x: deque[float] = deque(maxlen=n)
         self._c: deque[float] = deque(maxlen=n)
         self._truth: GroundTruth | None = None
-        self._axis = np.array([1.0, 0.0])
         self._cmd = 0.0
         self.labelled = 0  # periods
         self.periods = 0  # shape-shift periods looked at
@@ -98,7 +97,7 @@ class StuckEvaluation:
         if not driving or head.v_c <= 0.0:
             self._x.clear()
             self._c.clear()
-            self._close(t)
+            self._open = False
         else:
             p, _ = truth.true_head_pose()
             self._x.append(float(p[0]))
@@ -131,10 +130,7 @@ class StuckEvaluation:
                 self._open = True
             self.episodes[-1][1] = t
         else:
-            self._close(t)
-
-    def _close(self, t: float) -> None:
-        self._open = False
+            self._open = False
 
     def _alarms(self, t: float, belly: np.ndarray, driver: Driver) -> None:
         events = getattr(driver, "events", None)
