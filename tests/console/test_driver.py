@@ -336,8 +336,7 @@ def test_flagged_plan_needs_confirmation(sc):
 
 
 def test_target_handle_round_trip_and_suggest(sc):
-    from snakeshape.console.driver import support_check
-    from snakeshape.drivers.field import estimate_contacts
+    from snakeshape.drivers.field import estimate_contacts, support_check
     from snakeshape.drivers.settings import AutonomySettings
 
     r, b = _known(sc)
@@ -364,7 +363,7 @@ def test_without_belly_sensors_the_desk_locates_by_the_servos(sc):
     """The paper's robot on Exp. 4.1: the belief's loads (from the servos' torques) name
     the loaded links between wheels 4 and 5, Suggest plans over them and the links
     count as touching; a belief without loads knows no stuck point, and Suggest says so."""
-    from snakeshape.console.driver import support_check
+    from snakeshape.drivers.field import support_check
     from snakeshape.drivers.settings import AutonomySettings
 
     bare = replace(sc, robot=replace(sc.robot, belly_sensors=False))

@@ -128,3 +128,58 @@ def test_local_time_is_counted_in_periods(robot):
     ctl.resume_shape_shift()
     ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=None))
     assert ctl.t_local == 0.0
+
+
+def _bent_local(robot, part, settings, backend):
+    """A controller in local mode from a bent shape, its local law on ``backend``."""
+    from snakeshape.control.local_control import LocalController
+
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.3, 0.3, robot.n_joints)
+    ctl = SnakeController.from_joint_angles(robot, q, 0.05)
+    ctl.start_local(part, settings)
+    ctl.local = LocalController(part, settings, ctl.psi_cmd[part.joint_slice], backend)
+    return ctl
+
+
+@pytest.mark.parametrize("wheels", [(3, 7), (1, 4), (5, 8)])
+def test_rollout_equals_stepping(robot, wheels):
+    """rollout_local commands what as many step(psi_cmd) calls command, on either backend,
+    and leaves the controller where they leave it."""
+    from snakeshape.control import kernels
+
+    part = DeformingPart(robot, *wheels)
+    settings = LocalSettings(target_point=(0.25, 0.05, 0.3), switch_back_after=None)
+    backends = ["numpy"] + (["numba"] if kernels.AVAILABLE else [])
+    for backend in backends:
+        ref = _bent_local(robot, part, settings, backend)
+        psi = [ref.psi_cmd.copy()]
+        d_c, heights = [], []
+        for _ in range(120):
+            cmd = ref.step(ref.psi_cmd)
+            psi.append(cmd.joint_targets)
+            d_c.append(cmd.local.d_c)
+            heights.append(cmd.local.state.r[part.middle_index, 2])
+        ctl = _bent_local(robot, part, settings, backend)
+        ro = ctl.rollout_local(120)
+        np.testing.assert_allclose(ro.psi, np.array(psi), atol=1e-12)
+        np.testing.assert_allclose(ro.d_c, d_c, atol=1e-12)
+        np.testing.assert_allclose(ro.middle_height[:-1], heights, atol=1e-12)
+        assert np.all(np.abs(ro.psi) <= robot.joint_limits)
+        assert ctl.k_local == ref.k_local == 120
+        assert ctl.rate_limited_count == ref.rate_limited_count
+        np.testing.assert_allclose(ctl.psi_cmd, ref.psi_cmd, atol=1e-12)
+        nxt = ctl.step(ctl.psi_cmd).joint_targets  # and it goes on from there
+        np.testing.assert_allclose(nxt, ref.step(ref.psi_cmd).joint_targets, atol=1e-12)
+
+
+def test_rollout_refuses_outside_local_mode_and_across_a_switch_back(robot):
+    ctl = SnakeController(robot, dt=0.05)
+    with pytest.raises(SnakeshapeError, match="local mode"):
+        ctl.rollout_local(10)
+    ctl.start_local(DeformingPart(robot, 3, 7), LocalSettings(switch_back_after=2.0))
+    with pytest.raises(SnakeshapeError, match="switch back"):
+        ctl.rollout_local(40)
+    with pytest.raises(SnakeshapeError, match="steps"):
+        ctl.rollout_local(0)
+    assert ctl.rollout_local(39).psi.shape == (40, robot.n_joints)

@@ -231,6 +231,40 @@ def plan_recovery(
     return plans
 
 
+LOW_LIFT_FLOOR = 0.015  # [m] a low-lift fallback must raise the stuck point at least this
+
+
+def choose_plan(
+    robot: RobotParams,
+    psi: np.ndarray,
+    points: Sequence[StuckPoint],
+    settings: PlannerSettings | None = None,
+    exclude: Iterable[tuple[int, int, float]] = (),
+    up: np.ndarray | None = None,
+    support: SupportCheck | None = None,
+) -> RecoveryPlan | None:
+    """The automatic method's plan for ``points``: the one rule of the field supervisor
+    and the console's Suggest.
+
+    :func:`plan_recovery` on all stuck points, or, when no part covers them all, on the
+    strongest alone; the first plan that passes; else (next to a part's end a stuck
+    point cannot rise much) the flag-free plan with the highest lift above
+    :data:`LOW_LIFT_FLOOR`; None when there is none. ``exclude``: keys of plans
+    already tried at this stuck state; ``psi``: the commanded shape local control
+    will start from.
+    """
+    if not points:
+        return None
+    plans = plan_recovery(robot, psi, points, settings, exclude, up, support)
+    if not plans and len(points) > 1:  # no single arch covers both: strongest first
+        plans = plan_recovery(robot, psi, points[:1], settings, exclude, up, support)
+    passing = [p for p in plans if p.passed]
+    if passing:
+        return passing[0]
+    low = [p for p in plans if p.verdict == Verdict.LOW_LIFT and p.clearance > LOW_LIFT_FLOOR]
+    return max(low, key=lambda p: p.clearance) if low else None
+
+
 def _directions(
     robot: RobotParams, part: DeformingPart, psi: np.ndarray, up: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from snakeshape.control.controller import Mode, SnakeController
+from snakeshape.control.controller import SnakeController
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import require_positive
 from snakeshape.kinematics.deforming import DeformingPart
-from snakeshape.kinematics.robot import RobotParams, check_joint_vector, forward_kinematics
+from snakeshape.kinematics.robot import RobotParams, check_joint_vector
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,8 @@ def support_margins(
     robot: RobotParams, part: DeformingPart, psi: np.ndarray, check: SupportCheck, dt: float
 ) -> np.ndarray:
     """Static stability margin [m] at every ``check.every`` s of a previewed shape sequence."""
-    from snakeshape.autonomy.stability import static_stability
+    from snakeshape.autonomy import support_kernel as _support
+    from snakeshape.autonomy.stability import BodyGeometry, quat_to_rotation, static_stability
 
     wc = np.array(check.wheel_contact, dtype=bool)
     lc = np.array(check.link_contact, dtype=bool)
@@ -75,6 +76,10 @@ def support_margins(
     ks = list(range(0, len(psi), stride))
     if ks[-1] != len(psi) - 1:
         ks.append(len(psi) - 1)
+    if _support.AVAILABLE:  # compiled: the same margins (tested), a fraction of the time
+        R0 = np.eye(3) if check.head_quat is None else quat_to_rotation(check.head_quat)
+        return _support.support_margins(psi[ks], R0, robot.link_length, robot.wheel_offset,
+                                        robot.wheel_radius, wc, lc, BodyGeometry())  # fmt: skip
     out = np.empty(len(ks))
     for i, k in enumerate(ks):
         st = static_stability(robot, psi[k], wc, lc, check.head_quat)
@@ -198,30 +203,19 @@ def preview(
     sets = replace(settings, switch_back_after=None)
     ctl = SnakeController.from_joint_angles(robot, q0, dt)
     ctl.start_local(part, sets, force=True)
-    psi = np.empty((steps + 1, robot.n_joints))
-    psi[0] = ctl.psi_cmd
-    err = np.empty((steps, 6))
-    d_c = np.empty(steps)
-    V = np.empty(steps)
-    V2 = np.empty(steps)
-    smin = np.empty(steps)
-    u = np.empty((steps, part.n_c))
-    scale = np.empty(steps)
-    for k in range(steps):
-        cmd = ctl.step(ctl.psi_cmd)
-        assert cmd.mode == Mode.LOCAL and cmd.local is not None
-        info = cmd.local
-        psi[k + 1] = cmd.joint_targets
-        err[k] = info.error
-        d_c[k] = info.d_c
-        V[k] = info.V
-        V2[k] = info.V2
-        smin[k] = info.sigma_min
-        u[k] = info.u
-        scale[k] = info.speed_scale
+    ro = ctl.rollout_local(steps)  # the controller's own periods, ideal servos
+    psi, err, d_c, V, V2, smin, u, scale = (
+        ro.psi,
+        ro.error,
+        ro.d_c,
+        ro.V,
+        ro.V2,
+        ro.sigma_min,
+        ro.u,
+        ro.speed_scale,
+    )
     t = dt * np.arange(steps)
-    mid = part.middle_joint
-    heights = np.array([_middle_height(robot, part, psi[k], mid) for k in range(steps + 1)])
+    heights = ro.middle_height
     settle = min(steps - 1, int(round(1.0 / dt)))
     flags = {
         "excessive_input": bool(np.any(scale < 1.0)),
@@ -256,11 +250,3 @@ def target_unreachable(
     far = float(np.linalg.norm(np.asarray(target, dtype=float))) > reach + l
     stalled = bool(d_c.size) and d_c[0] > 2 * l and d_c[-1] > 0.9 * d_c[0]
     return bool(far or stalled)
-
-
-def _middle_height(robot: RobotParams, part: DeformingPart, psi: np.ndarray, mid: int) -> float:
-    """Height of the middle joint above the front-end wheel's axle, in Σ_base (z up)."""
-    pose = forward_kinematics(robot, psi)
-    base_R = pose.link_rotations[part.first_joint - 1]
-    z = base_R[:, 2]
-    return float((pose.points[mid] - pose.points[part.first_joint]) @ z)

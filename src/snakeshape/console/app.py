@@ -345,10 +345,13 @@ class ConsoleApp:
         cmds: dict[str, ConsoleCommand] = {"Pause": Pause(), "Run": Run(), "Step": Step(1),
                                            "Reset": Reset()}  # fmt: skip
         cmd = cmds[v]
-        if v == "Reset":
+        if v == "Reset":  # a new run: no message, preview, ghost or tried plan of the old
             self._set_head_widgets(HOLD)
             self.operator.value = "manual"
             self._preview = None
+            self._messages.clear()
+            self.desk.reset()
+            self.preview_md.content = "no preview yet"
             self.scene.show_preview(None)
         self.session.send(cmd)
 
@@ -370,12 +373,13 @@ class ConsoleApp:
         self.session.send(SetAutonomous(on))
 
     # ----------------------------------------------------------- recovery
-    def _known(self) -> tuple[Any, Any, Any]:
-        """The driver's last reading, its belief and contacts (what every check reads)."""
+    def _known(self) -> tuple[Any, Any, Any, Any]:
+        """The driver's last reading, its belief, contacts and joint command (what every
+        check reads; local control starts from the command)."""
         st = self.session.status
         if st is None or st.reading is None or st.belief is None:
             raise SnakeshapeError("no reading yet: the twin is starting")
-        return st.reading, st.belief, st.support
+        return st.reading, st.belief, st.support, st.commanded
 
     def _on_part(self, event: Any) -> None:
         if not self._allowed(event):
@@ -422,10 +426,10 @@ class ConsoleApp:
             return
         try:
             st = self.session.status
-            reading, belief, support = self._known()
+            reading, belief, support, commanded = self._known()
             pts = st.report.points if st is not None and st.report is not None else ()
             where = self.desk.stuck_points(pts, reading, self.rule.belly_force, belief)
-            plan = self.desk.suggest(where, reading, belief, support)
+            plan = self.desk.suggest(where, reading, belief, support, commanded)
         except SnakeshapeError as exc:
             self._say(str(exc))
             return
@@ -460,8 +464,9 @@ class ConsoleApp:
         if not self._allowed(event):
             return
         try:
-            reading, belief, support = self._known()
-            cmd, summary = self.desk.execute(reading, belief, bool(self.confirm.value), support)
+            reading, belief, support, commanded = self._known()
+            cmd, summary = self.desk.execute(reading, belief, bool(self.confirm.value), support,
+                                             commanded)  # fmt: skip
         except SnakeshapeError as exc:
             self._say(str(exc))
             if self.desk.last is not None:
@@ -485,10 +490,9 @@ class ConsoleApp:
     def _warm(self) -> None:
         try:
             self.session.feed.ready.wait(30.0)
-            reading, belief, support = self._known()
             RecoveryDesk(self.robot, self.desk.settings, self.desk.part.front_wheel,
                          self.desk.part.rear_wheel, self.desk.planner).preview(
-                reading, belief, support)  # fmt: skip
+                *self._known())  # fmt: skip
         except Exception:  # warming is best effort
             pass
 

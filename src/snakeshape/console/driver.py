@@ -23,7 +23,7 @@ loop never waits for a browser. Each period it also
   resume on the Eq. 17 curve) toward the mission's ``goal_x`` and falls back to
   manual, holding, when it finishes;
 * estimates the contacts the recovery desk's support check needs
-  (:func:`support_check`, as the field supervisor does);
+  (:func:`~snakeshape.drivers.field.support_check`, as the field supervisor does);
 * publishes a :class:`ConsoleStatus` snapshot (replaced, never mutated) for the page.
 
 The driver knows only the belief and the reading: it cannot name the simulator
@@ -44,18 +44,16 @@ from typing import NamedTuple
 import numpy as np
 
 from snakeshape.autonomy.preview import SupportCheck
-from snakeshape.autonomy.stability import wheel_ground_points
 from snakeshape.autonomy.stuck import StuckDetector, StuckReport, StuckRule
 from snakeshape.autonomy.travel import HeadTravel
 from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.control.local_control import LocalSettings
-from snakeshape.drivers.field import FieldSupervisor, link_contacts
+from snakeshape.drivers.field import FieldSupervisor, support_check
 from snakeshape.drivers.settings import AutonomySettings
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
 from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.kinematics.robot import RobotParams
-from snakeshape.kinematics.so3 import quat_from_matrix
 from snakeshape.knowledge.belief import Belief, KnowledgeSource
 from snakeshape.loop import HOLD, HeadCommand
 from snakeshape.results import Event, EventKind
@@ -167,6 +165,7 @@ class ConsoleStatus(NamedTuple):
     belief: Belief | None = None  # what the robot knew after ``reading``
     support: SupportCheck | None = None  # contacts of that belief (the desk's support check)
     estopped: bool = False  # the e-stop is latched (EStop until Release)
+    commanded: np.ndarray | None = None  # the controller's joint command (local control's start)
 
 
 def check_speed(speed: float) -> float:
@@ -193,31 +192,6 @@ def clip_head(robot: RobotParams, head: HeadCommand, max_speed: float = 0.2) -> 
         float(np.clip(head.kappa_p, -kp, kp)),
         float(np.clip(head.roll, -math.pi, math.pi)),
     )
-
-
-def support_check(
-    robot: RobotParams, belief: Belief, reading: Reading, settings: AutonomySettings
-) -> SupportCheck:
-    """The contacts and head attitude of this belief, for the planner's and the preview's
-    support check (as the field supervisor's ``_support_now``).
-
-    Wheels: the lowest point of each wheel disc of the believed body within
-    ``wheel_contact_tolerance`` of the height map (or over ground the map does not
-    know); links: belly force above ``belly_contact_force``, measured or, without belly
-    sensors, estimated from the servos (:meth:`~snakeshape.knowledge.Belief.belly_forces`;
-    none when neither is known); the end wheels reach the
-    ground within ``planner.end_wheel_reach``; the head's attitude from the pose estimate.
-    """
-    # the rule of drivers.field.estimate_contacts, with one look-up of the map for both
-    low = wheel_ground_points(robot, belief.body)
-    h = np.asarray(belief.ground.heights(low[..., 0], low[..., 1]), dtype=float)
-    with np.errstate(invalid="ignore"):
-        above = low[..., 2] - h
-        unknown = np.isnan(h)
-        wheel = (above < settings.wheel_contact_tolerance) | unknown
-        reach = (above < settings.planner.end_wheel_reach) | unknown
-    link = link_contacts(robot, belief.belly_forces(reading), settings.belly_contact_force)
-    return SupportCheck(wheel, link, quat_from_matrix(belief.pose.rotation), reach)
 
 
 class HeldBelief:
@@ -634,6 +608,7 @@ class ConsoleDriver:
             k, t, rtf, self.speed, self.paused, self.autonomous, ctl.mode.value, self.label,
             self._detector_text, self.report, self.head, reading, tuple(self.errors),
             self.end_reason, self.knowledge.mode, self.belief, self.support, self.estopped,
+            ctl.psi_cmd.copy(),
         )  # fmt: skip
 
 

@@ -4,17 +4,18 @@ What the paper's operator did by trial and error (Sect. 4.2), with help: the
 operator picks the deforming part (front-end and rear-end wheel) and the shape
 target point p_st in Σ_base (typed, or dragged in the scene: :func:`base_frame`
 maps between Σ_base and the world); :meth:`RecoveryDesk.preview` runs the
-kinematic preview (:func:`~snakeshape.autonomy.preview.preview`) from the current
-measured shape; :meth:`RecoveryDesk.suggest` fills in the best plan of
-:func:`~snakeshape.autonomy.planner.plan_recovery` for the stuck points;
-:meth:`RecoveryDesk.execute` previews once more from the shape of that moment and
-refuses a plan whose preview raised a flag unless the operator confirms.
+kinematic preview (:func:`~snakeshape.autonomy.preview.preview`) from the joint
+command local control would start from; :meth:`RecoveryDesk.suggest` fills in the
+plan the field supervisor would choose (:func:`~snakeshape.autonomy.planner.choose_plan`)
+for the stuck points; :meth:`RecoveryDesk.execute` previews once more from the
+command of that moment, refuses a plan whose preview raised a flag unless the
+operator confirms, and sends exactly the plan it previewed.
 No browser here: the page calls these methods from its handlers.
 
-Every check reads what the robot knows: the measured joint angles of a reading,
-the head's pose and world-up from the period's
+Every check reads what the robot knows: the joint command (or the measured joint
+angles of a reading), the head's pose and world-up from the period's
 :class:`~snakeshape.knowledge.Belief` (the pose estimate), and the contacts of
-that belief (:func:`~snakeshape.console.driver.support_check`) for the static
+that belief (:func:`~snakeshape.drivers.field.support_check`) for the static
 stability flag, as the field supervisor does. Nothing here imports the simulator.
 """
 
@@ -26,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from snakeshape.autonomy.planner import PlannerSettings, RecoveryPlan, plan_recovery
+from snakeshape.autonomy.planner import PlannerSettings, RecoveryPlan, choose_plan
 from snakeshape.autonomy.preview import PreviewResult, SupportCheck, preview
 from snakeshape.autonomy.stuck import StuckPoint, locate_stuck_points
 from snakeshape.console.driver import Execute
@@ -113,7 +114,17 @@ class RecoveryDesk:
         self.planner = planner or PlannerSettings(base=self.settings)
         self.last: PagePreview | None = None
         self.suggested: RecoveryPlan | None = None
+        #: keys of the plans executed since the last reset: Suggest does not offer them
+        #: again (the field supervisor's tried-plan list)
+        self.tried: set[tuple[int, int, float]] = set()
         self._lock = threading.Lock()
+
+    def reset(self) -> None:
+        """Forget the last preview, the suggestion and the tried plans (a new run)."""
+        with self._lock:
+            self.last = None
+            self.suggested = None
+            self.tried.clear()
 
     # ---------------------------------------------------------------- edits
     @property
@@ -158,15 +169,20 @@ class RecoveryDesk:
 
     # -------------------------------------------------------------- checks
     def preview(
-        self, reading: Reading, belief: Belief, support: SupportCheck | None = None
+        self,
+        reading: Reading,
+        belief: Belief,
+        support: SupportCheck | None = None,
+        commanded: np.ndarray | None = None,
     ) -> PagePreview:
-        """Kinematic preview of the current plan from the measured shape (ghost poses in
-        the world from the head's estimated pose: the leading part is held in local
+        """Kinematic preview of the current plan from ``commanded`` (the controller's joint
+        command, where local control starts; None: the measured shape), ghost poses in
+        the world from the head's estimated pose (the leading part is held in local
         control); with ``support`` (the contacts now) the static stability flag too."""
         with self._lock:
             part, settings = self.part, self.settings
         t0 = time.perf_counter()
-        psi = measured_shape(self.robot, reading)
+        psi = self._shape(reading, commanded)
         res = preview(self.robot, psi, part, settings, settings.T, 0.05,
                       support=self._check(support))  # fmt: skip
         pos, R = head_pose(belief)
@@ -178,6 +194,12 @@ class RecoveryDesk:
         with self._lock:
             self.last = summary
         return summary
+
+    def _shape(self, reading: Reading, commanded: np.ndarray | None) -> np.ndarray:
+        if commanded is None:
+            return measured_shape(self.robot, reading)
+        q = np.asarray(commanded, dtype=float)
+        return np.clip(q, -self.robot.joint_limits, self.robot.joint_limits)
 
     def stuck_points(self, report_points: tuple[StuckPoint, ...], reading: Reading,
                      belly_force: float, belief: Belief | None = None,
@@ -198,11 +220,18 @@ class RecoveryDesk:
         reading: Reading,
         belief: Belief,
         support: SupportCheck | None = None,
+        commanded: np.ndarray | None = None,
     ) -> RecoveryPlan:
-        """The planner's best plan for ``points``; it becomes the current plan.
+        """The planner's plan for ``points``; it becomes the current plan.
 
-        World-up from the pose estimate; ``support``: the contacts now (the planner's
-        static stability check, as in the field supervisor)."""
+        The field supervisor's rule (:func:`~snakeshape.autonomy.planner.choose_plan`):
+        the same candidates, checks (``support``: the contacts now, for the static
+        stability flag), tried-plan list and low-lift fallback, from the same shape (the
+        joint command ``commanded``), world-up from the pose estimate.
+
+        Raises:
+            SnakeshapeError: no location, or no plan passes the preview.
+        """
         if not points:
             if belief.belly_forces(reading) is None:
                 raise SnakeshapeError(
@@ -210,15 +239,18 @@ class RecoveryDesk:
                     "and no load estimate); choose the wheels by hand"
                 )
             raise SnakeshapeError("suggest: no stuck point detected (no link carries load)")
-        psi = measured_shape(self.robot, reading)
+        psi = self._shape(reading, commanded)
         up = belief.pose.up  # world up in the head frame, as the robot believes it
-        pl = self.planner
-        plans = plan_recovery(self.robot, psi, points, pl, up=up, support=support)
-        if not plans and len(points) > 1:
-            plans = plan_recovery(self.robot, psi, points[:1], pl, up=up, support=support)
-        if not plans:
-            raise SnakeshapeError("suggest: no deforming part covers the stuck points")
-        best = plans[0]
+        with self._lock:
+            tried = set(self.tried)
+        best = choose_plan(self.robot, psi, points, self.planner, tried, up, support)
+        if best is None:
+            where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in points)
+            raise SnakeshapeError(
+                f"suggest: no plan for the stuck point at wheels {where} passes the preview"
+                + (f" ({len(tried)} tried already)" if tried else "")
+                + "; choose the wheels and the target by hand and preview them"
+            )
         with self._lock:
             self.part = best.part
             self.settings = replace(best.settings, switch_back_after=None)
@@ -231,13 +263,15 @@ class RecoveryDesk:
         belief: Belief,
         confirmed: bool = False,
         support: SupportCheck | None = None,
+        commanded: np.ndarray | None = None,
     ) -> tuple[Execute, PagePreview]:
-        """Preview the plan from this reading and belief; the command to execute it, or refuse.
+        """Preview the plan from this reading, belief and joint command; the command to
+        execute exactly what was previewed, or refuse.
 
         Raises:
             SnakeshapeError: the preview raised a flag and ``confirmed`` is False.
         """
-        summary = self.preview(reading, belief, support)
+        summary = self.preview(reading, belief, support, commanded)
         if summary.flags and not confirmed:
             raise SnakeshapeError(
                 "execute refused: the preview raised "
@@ -245,4 +279,7 @@ class RecoveryDesk:
                 + "; tick 'confirm flagged plan' to execute anyway"
             )
         note = "(confirmed despite " + ", ".join(summary.flags) + ")" if summary.flags else ""
+        p, tp = summary.part, summary.settings.target_point
+        with self._lock:
+            self.tried.add((p.front_wheel, p.rear_wheel, round(tp[2], 3)))
         return Execute(summary.part, summary.settings, note), summary

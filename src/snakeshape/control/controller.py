@@ -27,7 +27,7 @@ from snakeshape.control.local_control import LocalController, LocalSettings, Loc
 from snakeshape.control.shape_shift import ShapeShift, joint_arclengths
 from snakeshape.control.wheels import local_wheel_speeds
 from snakeshape.errors import SnakeshapeError
-from snakeshape.kinematics.deforming import DeformingPart
+from snakeshape.kinematics.deforming import DeformingPart, part_state
 from snakeshape.kinematics.reconstruct import reconstruct_track
 from snakeshape.kinematics.robot import RobotParams, check_joint_vector
 from snakeshape.kinematics.track import CurvatureTrack
@@ -54,6 +54,28 @@ class Command(NamedTuple):
     mode: Mode
     local: LocalStep | None
     t_local: float
+
+
+class LocalRollout(NamedTuple):
+    """Periods of local mode against ideal servos (:meth:`SnakeController.rollout_local`).
+
+    Attributes:
+        psi: (N+1, 2n-1) commanded joint angles, the start first.
+        error, d_c, V, V2, sigma_min, u, speed_scale: per period, as in
+            :class:`~snakeshape.control.local_control.LocalStep` (error (N, 6), u (N, n_c)).
+        middle_height: (N+1,) the middle joint's height above the front-end wheel's
+            axle along Σ_base z [m], at each commanded shape.
+    """
+
+    psi: np.ndarray
+    error: np.ndarray
+    d_c: np.ndarray
+    V: np.ndarray
+    V2: np.ndarray
+    sigma_min: np.ndarray
+    u: np.ndarray
+    speed_scale: np.ndarray
+    middle_height: np.ndarray
 
 
 class SnakeController:
@@ -177,6 +199,79 @@ class SnakeController:
             self.psi_cmd = self._limit_rate(out.joint_targets)
             return Command(self.psi_cmd.copy(), out.wheel_speeds, Mode.SHAPE_SHIFT, None, 0.0)
         return self._local_step(meas)
+
+    def rollout_local(self, steps: int) -> LocalRollout:
+        """The next ``steps`` periods of local mode with ideal servos (measured = commanded).
+
+        What ``steps`` calls of ``step(self.psi_cmd)`` would command, and the controller
+        left in the state they would leave (wheel speeds are not computed). With the
+        compiled backend the periods run in one kernel call
+        (:func:`~snakeshape.control.kernels.local_rollout`); the kinematic preview
+        runs on this.
+
+        Raises:
+            SnakeshapeError: not in local mode, a switch back would fall inside the
+                rollout, or a non-finite command.
+        """
+        if self.mode != Mode.LOCAL or self.local is None or self.part is None:
+            raise SnakeshapeError("rollout_local needs local mode (call start_local first)")
+        if steps < 1:
+            raise SnakeshapeError(f"rollout_local needs steps ≥ 1, got {steps}")
+        sb = self.local.settings.switch_back_after
+        if sb is not None and (self.k_local + steps) * self.dt >= sb - 1e-9:
+            raise SnakeshapeError("rollout_local: the switch back falls inside the rollout")
+        if self.local.backend == "numba":
+            return self._rollout_compiled(steps)
+        return self._rollout_stepped(steps)
+
+    def _rollout_stepped(self, steps: int) -> LocalRollout:
+        assert self.part is not None
+        part = self.part
+        psi = np.empty((steps + 1, self.robot.n_joints))
+        psi[0] = self.psi_cmd
+        err, u = np.empty((steps, 6)), np.empty((steps, part.n_c))
+        rows = np.empty((6, steps))  # d_c, V, V2, sigma_min, speed_scale
+        height = np.empty(steps + 1)
+        mid = part.middle_index
+        for k in range(steps):
+            info = self.step(self.psi_cmd).local
+            assert info is not None
+            psi[k + 1] = self.psi_cmd
+            err[k], u[k] = info.error, info.u
+            rows[:, k] = (info.d_c, info.V, info.V2, info.sigma_min, info.speed_scale, 0.0)
+            height[k] = info.state.r[mid, 2] - info.state.r[0, 2]
+        r = part_state(part, self.psi_cmd[part.joint_slice]).r
+        height[steps] = r[mid, 2] - r[0, 2]
+        return LocalRollout(psi, err, rows[0], rows[1], rows[2], rows[3], u, rows[4], height)
+
+    def _rollout_compiled(self, steps: int) -> LocalRollout:
+        from snakeshape.control import kernels as _kernels
+
+        assert self.part is not None and self.local is not None
+        assert self._frozen_track is not None
+        part, robot, dt = self.part, self.robot, self.dt
+        l, T = robot.link_length, self.local.settings.T
+        t1 = (self.k_local + 1 + np.arange(steps)) * dt  # each period's end, from counts
+        sigma = l * np.minimum(2.0 * t1 / T, 2.0)
+        m = self._trail_edges.size // 2
+        fy, fp = self._frozen_track.cumulative(
+            (self._trail_edges[None, :] + sigma[:, None]).ravel()
+        )
+        fy, fp = fy.reshape(steps, 2 * m), fp.reshape(steps, 2 * m)
+        trail = np.where(self._trail_yaw, fy[:, :m] - fy[:, m:], fp[:, :m] - fp[:, m:])
+        o = _kernels.local_rollout(
+            self.psi_cmd, part.joint_slice.start, part.n_c, *self.local.kernel_inputs,
+            self.k_local, dt, self.local.settings.safety_band,
+            robot.joint_speed_limit * dt, robot.joint_limits, self._trail.start,
+            np.ascontiguousarray(trail), part.middle_index,
+        )  # fmt: skip
+        if not o.finite:
+            raise SnakeshapeError("local control produced a non-finite joint speed")
+        self.psi_cmd = o.psi[-1].copy()
+        self.k_local += steps
+        self.rate_limited_count += int(o.limited)
+        return LocalRollout(o.psi, o.error, o.d_c, o.V, o.V2, o.sigma_min, o.u,
+                            o.speed_scale, o.middle_height)  # fmt: skip
 
     def _local_step(self, meas: np.ndarray) -> Command:
         assert self.part is not None and self.local is not None

@@ -15,6 +15,8 @@ stage                  numpy counterpart
 :func:`evaluation`     :func:`snakeshape.control.evaluation.evaluate` (Eq. 18-22, η)
 :func:`control_law`    :func:`snakeshape.control.local_control.control_law` (Eq. 7-9)
 :func:`local_step`     all of the above in order
+:func:`local_rollout`  ``local_step`` for N periods against ideal servos, with the
+                       controller's band, rate and joint limits (its ``rollout_local``)
 =====================  ==============================================================
 
 Inputs are structured arrays built once per controller (:func:`make_params`,
@@ -511,6 +513,82 @@ def local_step(psi, params, trajectory, targets, t):
     return Step(law.u, law.u_ctrl, law.u_evl, err.e, ch.r, ch.axes, ch.frames, J, ev.V, ev.V1,
                 ev.V2, ev.V3, ev.d_c, pv.sigma_min, pv.damping, law.speed_scale,
                 law.peak)  # fmt: skip
+
+
+class Rollout(NamedTuple):
+    """What :func:`local_rollout` hands back (``SnakeController.rollout_local``'s fields)."""
+
+    psi: np.ndarray  # (N+1, 2n-1) commanded joint angles, the start first
+    error: np.ndarray  # (N, 6)
+    d_c: np.ndarray
+    V: np.ndarray
+    V2: np.ndarray
+    sigma_min: np.ndarray
+    u: np.ndarray  # (N, n_c)
+    speed_scale: np.ndarray
+    middle_height: np.ndarray  # (N+1,)
+    limited: int  # periods in which the rate limit acted
+    finite: bool  # False: stopped at a non-finite joint speed (later rows unset)
+
+
+@njit(cache=True)
+def local_rollout(psi_cmd, lo, n_c, params, trajectory, targets, k0, dt, band, rate, lim,
+                  tr_lo, trail, mid):  # fmt: skip
+    """``trail.shape[0]`` periods of ``SnakeController._local_step`` against ideal servos.
+
+    Each period: :func:`local_step` at the commanded part ``psi_cmd[lo:lo+n_c]`` and
+    time ``(k0 + i)·dt``; ``ψ += dt·u`` inside the safety band; the trailing joints
+    from ``tr_lo`` on set to ``trail[i]``; the whole vector rate limited (``rate`` per
+    period) and clipped to ``±lim``, the same operations in the same order as the
+    numpy controller. ``mid``: the middle joint's index in the part (its Σ_base
+    height above the front-end wheel's axle is recorded).
+    """
+    N = trail.shape[0]
+    nj = psi_cmd.size
+    m = trail.shape[1]
+    psi = np.empty((N + 1, nj))
+    err = np.empty((N, 6))
+    d_c = np.empty(N)
+    V = np.empty(N)
+    V2 = np.empty(N)
+    smin = np.empty(N)
+    u = np.empty((N, n_c))
+    scale = np.empty(N)
+    height = np.empty(N + 1)
+    cur = psi_cmd.copy()
+    psi[0] = cur
+    new = np.empty(nj)
+    limited = 0
+    for i in range(N):
+        o = local_step(cur[lo : lo + n_c].copy(), params, trajectory, targets, (k0 + i) * dt)
+        if not math.isfinite(o.peak):
+            return Rollout(psi, err, d_c, V, V2, smin, u, scale, height, limited, False)
+        height[i] = o.r[mid, 2] - o.r[0, 2]
+        err[i] = o.error
+        d_c[i], V[i], V2[i], smin[i], scale[i] = o.d_c, o.V, o.V2, o.sigma_min, o.speed_scale
+        u[i] = o.u
+        for j in range(nj):
+            new[j] = cur[j]
+        for j in range(n_c):
+            d = cur[lo + j] + dt * o.u[j]
+            d = min(d, cur[lo + j] + band)
+            new[lo + j] = max(d, cur[lo + j] - band)
+        for j in range(m):
+            new[tr_lo + j] = trail[i, j]
+        peak = 0.0
+        for j in range(nj):
+            peak = max(peak, abs(new[j] - cur[j]))
+        if peak > rate:
+            limited += 1
+            for j in range(nj):
+                st = min(new[j] - cur[j], rate)
+                new[j] = cur[j] + max(st, -rate)
+        for j in range(nj):
+            cur[j] = max(min(new[j], lim[j]), -lim[j])
+        psi[i + 1] = cur
+    ch = chain(cur[lo : lo + n_c].copy(), params[0].link_length)
+    height[N] = ch.r[mid, 2] - ch.r[0, 2]
+    return Rollout(psi, err, d_c, V, V2, smin, u, scale, height, limited, True)
 
 
 @njit(cache=True)

@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from snakeshape.autonomy.planner import RecoveryPlan, Verdict, paper_plan, plan_recovery
+from snakeshape.autonomy.planner import RecoveryPlan, choose_plan, paper_plan
 from snakeshape.autonomy.preview import SupportCheck
 from snakeshape.autonomy.righting import RightingMotion
 from snakeshape.autonomy.stability import Stability, body_roll, wheel_ground_points
@@ -78,6 +78,7 @@ __all__ = [
     "classify_failure",
     "estimate_contacts",
     "link_contacts",
+    "support_check",
 ]
 
 
@@ -132,6 +133,29 @@ def estimate_contacts(
     with np.errstate(invalid="ignore"):
         wheel = ((low[..., 2] - h) < tolerance) | np.isnan(h)
     return wheel, link_contacts(robot, belly_forces, belly_force)
+
+
+def support_check(
+    robot: RobotParams, belief: Belief, reading: Reading, settings: AutonomySettings
+) -> SupportCheck:
+    """The contacts and head attitude of this belief, for the planner's and the preview's
+    support check (the field supervisor's and the console's, one rule).
+
+    Wheels and links as :func:`estimate_contacts` says (``wheel_contact_tolerance``,
+    ``belly_contact_force``; belly forces measured or, without belly sensors,
+    estimated from the servos: :meth:`~snakeshape.knowledge.Belief.belly_forces`); the
+    end wheels reach the ground within ``planner.end_wheel_reach``; the head's
+    attitude from the pose estimate.
+    """
+    low = wheel_ground_points(robot, belief.body)
+    h = np.asarray(belief.ground.heights(low[..., 0], low[..., 1]), dtype=float)
+    with np.errstate(invalid="ignore"):
+        above = low[..., 2] - h
+        unknown = np.isnan(h)
+        wheel = (above < settings.wheel_contact_tolerance) | unknown
+        reach = (above < settings.planner.end_wheel_reach) | unknown
+    link = link_contacts(robot, belief.belly_forces(reading), settings.belly_contact_force)
+    return SupportCheck(wheel, link, quat_from_matrix(belief.pose.rotation), reach)
 
 
 def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> Cause:
@@ -303,7 +327,7 @@ class FieldSupervisor:
                 self.travel.commanded, self.travel.distance, reading, b.pose.roll, b.loads
             )
             if rep is not None and not rep.tipped_over:  # tip-overs: the sustained rule above
-                self._on_stuck(k, t, rep, b, controller)
+                self._on_stuck(k, t, rep, b, reading, controller)
                 if self.state != State.DRIVE:
                     return self._hold(None if self.state == State.DONE else HOLD)
         head = self.operator.command(b.pose, b.ground, self.stability, b.scan_age)
@@ -427,7 +451,13 @@ class FieldSupervisor:
         return classify_failure(self.episodes[-1].report, prev, Cause.TIME_LIMIT)
 
     def _on_stuck(
-        self, k: int, t: float, rep: StuckReport, b: Belief, ctl: SnakeController
+        self,
+        k: int,
+        t: float,
+        rep: StuckReport,
+        b: Belief,
+        reading: Reading,
+        ctl: SnakeController,
     ) -> None:
         """Handle a detector report: end the run, start a recovery, or keep driving."""
         s = self.settings  # tip-overs never reach here: decide() judges them first
@@ -447,7 +477,8 @@ class FieldSupervisor:
                 return
             if prev is not None and prev.plan is not None and s.method == "auto":
                 self.tried.add(prev.plan.key)  # it did not free the robot here
-            plan = self.choose_plan(ctl.psi_cmd, rep, b.pose.up, self._support_now(b))
+            sup = support_check(self.robot, b, reading, s)
+            plan = self.choose_plan(ctl.psi_cmd, rep, b.pose.up, sup)
             if plan is None:
                 self.events.append(Event(t, EventKind.NO_PLAN))
         self.episodes.append(Episode(rep, plan, t))
@@ -462,24 +493,6 @@ class FieldSupervisor:
             Event(t, EventKind.RECOVER, f"{plan.part.front_wheel}-{plan.part.rear_wheel}")
         )
 
-    def _support_now(self, b: Belief) -> SupportCheck | None:
-        """The contacts of this period and the head's attitude, for the planner's preview."""
-        recs = self.history.records
-        if not recs:
-            return None
-        r = recs[-1]
-        n = self.robot.n_wheels
-        wheel = np.zeros((n + 1, 2), dtype=bool)
-        for w in r.wheels:
-            wheel[int(w[1:-1]), "lr".index(w[-1])] = True
-        link = np.zeros(self.robot.n_links, dtype=bool)
-        link[[k - 1 for k in r.links]] = True
-        low = wheel_ground_points(self.robot, b.body)
-        h = np.asarray(b.ground.heights(low[..., 0], low[..., 1]), dtype=float)
-        with np.errstate(invalid="ignore"):
-            reach = ((low[..., 2] - h) < self.settings.planner.end_wheel_reach) | np.isnan(h)
-        return SupportCheck(wheel, link, quat_from_matrix(b.pose.rotation), reach)
-
     def choose_plan(
         self,
         psi: np.ndarray,
@@ -493,13 +506,4 @@ class FieldSupervisor:
             return None
         if s.method == "paper":
             return paper_plan(robot, report.points[0], s.planner.base)
-        pl = s.planner
-        plans = plan_recovery(robot, psi, report.points, pl, self.tried, up, support)
-        if not plans and len(report.points) > 1:  # no single arch covers both: strongest first
-            plans = plan_recovery(robot, psi, report.points[:1], pl, self.tried, up, support)
-        passing = [p for p in plans if p.passed]
-        if passing:
-            return passing[0]
-        # next to a part's end a stuck point cannot rise much: the best flag-free lift
-        low = [p for p in plans if p.verdict == Verdict.LOW_LIFT and p.clearance > 0.015]
-        return max(low, key=lambda p: p.clearance) if low else None
+        return choose_plan(robot, psi, report.points, s.planner, self.tried, up, support)
