@@ -16,10 +16,9 @@ The stuck points are the clusters of adjacent links with underside force above
 "between the 4th and 5th wheels". Measured travel comes from the robot's pose
 estimate (:mod:`snakeshape.estimation`), the roll from its attitude.
 
-**Without belly sensors** (``Reading.belly_forces`` None, as on the T² Snake-3.1)
-the rule reads the contact loads the robot estimates from its servos' torques
+**From the servos' torques**: with the contact loads the robot estimates from them
 (:mod:`snakeshape.estimation.loads`, a :class:`~snakeshape.estimation.loads.LoadEstimate`
-per period) when it has them:
+per period; every field run's belief has them), the rule also reads:
 
 4. **High-centred**: over the last ``share_window`` seconds with the head commanded
    forward, the median share of the supported weight that
@@ -29,11 +28,16 @@ per period) when it has them:
    the statics fit the torques (median residual at most ``fit_residual``: a robot
    at rest on its belly, not one in motion). Then the wheels carry too little of the
    robot to push it off its belly, whatever the odometry says (spinning wheels read
-   as travel); the stuck points are the clusters of links whose window-mean estimated
-   force is above ``belly_force``.
+   as travel); the stuck points are the clusters of links whose force is above
+   ``belly_force``: measured by belly sensors where the robot has them (the
+   paper's "identify the stuck part by installing sensors"), else the window-mean
+   estimated force; belly sensors that feel no load there overrule the estimate (no
+   report). Belly sensors alone cannot tell spinning wheels from progress (odometry
+   counts the spin); the loads can.
 
-Otherwise the rule is 1-3 with the wheels' saturation alone (a stall against a wall),
-and a report carries no stuck points (stuck, location unknown).
+Without loads, the rule is 1-3; without belly sensors there, the wheels' saturation
+alone (a stall against a wall) and a report carries no stuck points (stuck, location
+unknown).
 """
 
 from __future__ import annotations
@@ -185,14 +189,13 @@ class StuckDetector:
         loads: LoadEstimate | None = None,
     ) -> StuckReport | None:
         """Feed cumulative commanded and measured (estimated) travel [m], the head's
-        estimated roll [rad] and, for a robot without belly sensors, the period's
-        estimated contact loads; returns a report when stuck (see module doc)."""
+        estimated roll [rad] and the period's estimated contact loads (None: rules 1-3
+        only); returns a report when stuck (see module doc)."""
         r = self.rule
         self._cmd.append(commanded)
         self._meas.append(measured)
-        estimated = reading.belly_forces is None and loads is not None
-        if estimated:
-            assert loads is not None
+        estimated = loads is not None
+        if loads is not None:
             self._track_loads(loads)
         if abs(roll) > r.max_roll:
             return StuckReport(reading.time, (), 0.0, 0.0, True)
@@ -206,8 +209,11 @@ class StuckDetector:
             assert self._belly is not None
             dm = self._meas[-1] - self._meas[-ns]
             ratio = dm / (self._cmd[-1] - self._cmd[-ns])
-            points = locate_stuck_points(np.mean(self._belly, axis=0), r.belly_force)
-            return StuckReport(reading.time, points, float(ratio), math.nan, False)
+            measured = reading.belly_forces
+            forces = np.mean(self._belly, axis=0) if measured is None else measured
+            points = locate_stuck_points(forces, r.belly_force)
+            if points or measured is None:  # belly sensors that feel nothing overrule it
+                return StuckReport(reading.time, points, float(ratio), math.nan, False)
         if len(self._cmd) < self._n:
             return None
         dc = self._cmd[-1] - self._cmd[-self._n]

@@ -124,9 +124,11 @@ def start_rotation(sc: Scenario) -> np.ndarray:
 def make_knowledge(sc: Scenario, twin: Any, mode: str) -> KnowledgeSource:
     """The knowledge source of a field run: what its driver may know (module doc).
 
-    A robot without belly sensors gets its contact loads estimated from its servos'
-    torques in every belief (:class:`~snakeshape.knowledge.loads.WithLoads`), with the
-    joint torque constant of the robot (hardware) or of the twin's servo spec.
+    Every belief carries the contact loads estimated from the servos' torques
+    (:class:`~snakeshape.knowledge.loads.WithLoads`), with the joint torque constant of
+    the robot (hardware) or of the twin's servo spec: the stuck detector's
+    high-centring test reads them on every robot; belly sensors, where the robot has
+    them, locate the stuck points.
     """
     source: KnowledgeSource
     if mode == "oracle":
@@ -138,8 +140,6 @@ def make_knowledge(sc: Scenario, twin: Any, mode: str) -> KnowledgeSource:
             sc.estimator, None if mode == "blind" else sc.mapping,
             (spec.noise_a, spec.noise_b), spec.beam_width,
         )  # fmt: skip
-    if sc.robot.belly_sensors:
-        return source
     kt = getattr(twin, "joint_torque_constant", None)
     if not isinstance(kt, int | float):
         kt = sc.sensors.resolved().servo.joint_torque_constant

@@ -35,7 +35,7 @@ from snakeshape.io import check_out, prepare_out, write_json
 WALL_CLOCK_FIELDS = ("wall_seconds", "real_time_factor")
 #: Keys of the ``knowledge`` entry that are timings (machine speed, not the trial).
 KNOWLEDGE_TIMINGS = ("estimation_ms_per_period", "mapping_ms_per_period", "max_ms_per_period",
-                     "cost_ms_per_period")  # fmt: skip
+                     "cost_ms_per_period", "loads_ms_per_period")  # fmt: skip
 #: ``<method>-<seed>[:<marker file>]``: the worker running that trial exits (code 86)
 #: mid-trial; with a marker file only the first time (tests of worker death).
 EXIT_HOOK_ENV = "SNAKESHAPE_TEST_TRIAL_EXIT"

@@ -15,11 +15,12 @@ from snakeshape.knowledge.belief import Belief, KnowledgeSource
 class WithLoads:
     """``source``'s beliefs with :class:`~snakeshape.estimation.loads.LoadEstimate` added.
 
-    For a reading without belly forces (a robot without belly sensors) the loads are
-    estimated from the joint servos' present currents (× ``joint_torque_constant``),
-    the wheel motors' torques, the believed body (measured angles at the estimated
-    attitude) and the belief's height map; with belly sensors the belief is passed on
-    unchanged (the measured forces are better).
+    The loads are estimated from the joint servos' present currents
+    (× ``joint_torque_constant``), the wheel motors' torques, the believed body
+    (measured angles at the estimated attitude) and the belief's height map, on every
+    robot: the stuck detector's high-centring test reads them; where belly sensors
+    measure the forces under the links, those locate the stuck points
+    (:meth:`~snakeshape.knowledge.Belief.belly_forces` prefers them).
 
     Args:
         source: the knowledge source (onboard, blind, oracle).
@@ -44,8 +45,6 @@ class WithLoads:
         self._n = 0
 
     def _with_loads(self, b: Belief, reading: Reading) -> Belief:
-        if reading.belly_forces is not None:
-            return b
         t0 = time.perf_counter()
         np.multiply(reading.joint_currents, self.kt, out=self._tau)
         loads = self.estimator.estimate(b.body, self._tau, reading.wheel_torques, b.ground)
