@@ -627,3 +627,57 @@ def test_console_seed_is_for_field_scenarios(capsys):
     assert "--seed applies to field scenarios, not flat" in capsys.readouterr().err
     assert main(["console", "step-field", "--seed", "-1"]) == 2
     assert "--seed must be an integer ≥ 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("belly", [False, True])
+def test_autonomous_mode_frees_exp_4_1_from_its_stuck_state(belly):
+    """The console's autonomous operator on Exp. 4.1 (the paper's robot, and one with belly
+    sensors): the stuck state is detected at the box (wheels 4-5, within one link),
+    recovered by local body shape control, shape shift resumes, and the robot crosses."""
+    pytest.importorskip("mujoco")
+    from snakeshape.results import EventKind
+
+    base = load_scenario("stuck-initial")
+    sc = replace(base, robot=replace(base.robot, belly_sensors=belly))
+    twin, ctl, know = _twin(sc)
+    q: queue.Queue = queue.Queue()
+    d = ConsoleDriver(sc.robot, sc.period, know, _goal(sc), q, realtime=False)
+    q.put(SetAutonomous(True))
+    run_loop(twin, ctl, d, [], int(60.0 / sc.period))
+    kinds = [e.kind for e in d.events]
+    assert kinds[:3] == [EventKind.STUCK, EventKind.RECOVER, EventKind.RESUME], d.events
+    stuck = d.events[0]
+    assert stuck.t < 6.0
+    front, rear = (int(w) for w in stuck.detail.split(",")[0].split("-"))
+    assert abs(front - 4) <= 1 and rear == front + 1
+    assert EventKind.CROSSED in kinds
+    assert any("finished: crossed" in w for _, w in d.notes)
+    assert twin.true_head_pose()[0][0] > sc.head_position[0] + 0.5  # it did move on
+
+
+def test_suggest_is_the_field_supervisors_choice(robot):
+    """One planner: the desk's Suggest and the field supervisor choose the same plan from the
+    same shape, stuck points, world-up and contacts, and both skip a plan already tried."""
+    from snakeshape.autonomy.stuck import StuckPoint, StuckReport
+    from snakeshape.drivers.field import FieldSupervisor, support_check
+    from snakeshape.drivers.settings import AutonomySettings
+
+    rng = np.random.default_rng(5)
+    psi = rng.uniform(-0.15, 0.15, robot.n_joints)
+    reading = _reading(robot)
+    belief = FixedPose(robot).start(reading)
+    support = support_check(robot, belief, reading, AutonomySettings())
+    points = (StuckPoint(4, 5, (9, 10), 30.0),)
+    sup = FieldSupervisor(robot, FixedPose(robot), AutonomySettings(), 0.05, 1.0)
+    rep = StuckReport(0.0, points, 0.0, 0.0, False)
+    desk = RecoveryDesk(robot, planner=sup.settings.planner)
+    first = sup.choose_plan(psi, rep, belief.pose.up, support)
+    assert first is not None
+    assert desk.suggest(points, reading, belief, support, psi).key == first.key
+    desk.execute(reading, belief, True, support, psi)  # executed: now tried
+    sup.tried.add(first.key)
+    second = sup.choose_plan(psi, rep, belief.pose.up, support)
+    assert second is not None and second.key != first.key
+    assert desk.suggest(points, reading, belief, support, psi).key == second.key
+    desk.reset()
+    assert desk.suggest(points, reading, belief, support, psi).key == first.key

@@ -153,8 +153,12 @@ def evaluate_plan(
     points: Sequence[StuckPoint],
     min_clearance: float,
     support: SupportCheck | None = None,
+    key: tuple[int, int, float] | None = None,
 ) -> RecoveryPlan:
-    """Preview one candidate and judge it (``support``: also the static-stability flag)."""
+    """Preview one candidate and judge it (``support``: also the static-stability flag).
+
+    ``key``: the candidate's name in a tried-plan list (default: its wheels and target z).
+    """
     res = preview(robot, psi, part, settings, duration=settings.T, dt=0.05, support=support)
     m = res.metrics()
     flags = [k for k, v in m["flags"].items() if v]
@@ -165,7 +169,8 @@ def evaluate_plan(
         verdict = Verdict.FLAGGED
     elif lift < min_clearance:
         verdict = Verdict.LOW_LIFT
-    key = (part.front_wheel, part.rear_wheel, round(settings.target_point[2], 3))
+    if key is None:
+        key = (part.front_wheel, part.rear_wheel, round(settings.target_point[2], 3))
     return RecoveryPlan(
         part, settings, verdict, lift, float(m["max_joint_ratio"]), tuple(flags), key
     )
@@ -223,7 +228,11 @@ def plan_recovery(
                 chk = None
                 if support is not None and s.support_check:
                     chk = replace(support, min_margin=s.min_support_margin)
-                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk))
+                # keyed by the candidate's height, as ``exclude`` is (the target's z
+                # differs from it where the lift is not along Σ_base z)
+                plans.append(
+                    evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk, key)
+                )
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
     # fields in the step-field study: other spans tipped the robot over.)

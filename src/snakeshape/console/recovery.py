@@ -281,5 +281,9 @@ class RecoveryDesk:
         note = "(confirmed despite " + ", ".join(summary.flags) + ")" if summary.flags else ""
         p, tp = summary.part, summary.settings.target_point
         with self._lock:
-            self.tried.add((p.front_wheel, p.rear_wheel, round(tp[2], 3)))
+            sug = self.suggested
+            if sug is not None and sug.part == p and sug.settings.target_point == tp:
+                self.tried.add(sug.key)  # the suggestion, as the planner names it
+            else:  # a plan of the operator's own
+                self.tried.add((p.front_wheel, p.rear_wheel, round(tp[2], 3)))
         return Execute(summary.part, summary.settings, note), summary
