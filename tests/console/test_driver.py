@@ -681,3 +681,53 @@ def test_suggest_is_the_field_supervisors_choice(robot):
     assert desk.suggest(points, reading, belief, support, psi).key == second.key
     desk.reset()
     assert desk.suggest(points, reading, belief, support, psi).key == first.key
+
+
+def _session_metrics(sc, tmp_path, autonomous, time_limit):
+    """A whole console session, recorded, run to its time limit; its metrics.json."""
+    import json
+
+    from snakeshape.console.session import ConsoleSession
+
+    s = ConsoleSession(sc, tmp_path, time_limit=time_limit, realtime=False, report=False)
+    if autonomous:
+        s.send(SetAutonomous(True))
+    s.start()
+    deadline = time.monotonic() + 120
+    while s.runs < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    s.stop()
+    return json.loads((tmp_path / "metrics.json").read_text()), s
+
+
+def test_a_session_left_on_its_side_failed_tipped_over(tmp_path):
+    """One truth: a robot that ends on its side failed (tipped over), whatever else holds."""
+    pytest.importorskip("mujoco")
+    m, _ = _session_metrics(load_scenario("tipped-side"), tmp_path, False, 2.0)
+    assert m["outcome"] == "failed" and m["failure_cause"] == "tipped over"
+    assert m["recovered"] is False and m["console"]["ended_tipped"] is True
+
+
+def test_a_session_that_crossed_succeeded_as_a_run_would(tmp_path):
+    """The console's autonomous operator frees Exp. 4.1 and the tail passes the goal: the
+    session's metrics say so, as ``snakeshape run`` judges it, and the events agree."""
+    pytest.importorskip("mujoco")
+    from snakeshape.experiments.metrics import judge_outcome
+
+    base = load_scenario("stuck-initial")
+    m, _ = _session_metrics(base, tmp_path, True, 45.0)
+    kinds = [e["kind"] for e in m["events"]]
+    assert "recover" in kinds and "crossed" in kinds
+    assert m["outcome"] == "succeeded" and m["recovered"] is True and m["failure_cause"] is None
+    assert m["tail_x_final_m"] > m["goal_x_m"]
+    # the same function judges a run: the same facts give the same verdict
+    assert (
+        judge_outcome(
+            field=False,
+            goal_x=m["goal_x_m"],
+            tail_x=m["tail_x_final_m"],
+            ended_tipped=False,
+            believed_crossed=True,
+        )[0].value
+        == "succeeded"
+    )

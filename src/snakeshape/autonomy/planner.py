@@ -230,9 +230,7 @@ def plan_recovery(
                     chk = replace(support, min_margin=s.min_support_margin)
                 # keyed by the candidate's height, as ``exclude`` is (the target's z
                 # differs from it where the lift is not along Σ_base z)
-                plans.append(
-                    evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk, key)
-                )
+                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk, key))
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
     # fields in the step-field study: other spans tipped the robot over.)

@@ -43,7 +43,7 @@ from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.knowledge.belief import Belief
 from snakeshape.loop import Driver, HeadCommand, run_loop
 from snakeshape.observers.log import RunLog
-from snakeshape.results import Cause, Outcome, RunMetrics, describe_error
+from snakeshape.results import Cause, EventKind, Outcome, RunMetrics, describe_error
 
 MAP_EVERY_S = 0.5  # wall seconds between snapshots of the sensed map (the page redraws ≤ 2 Hz)
 
@@ -195,29 +195,41 @@ def console_metrics(
 ) -> RunMetrics:  # fmt: skip
     """``metrics.json`` of a console run (kind ``console``): the same fields as a run's.
 
-    Outcome, judged from ground truth: ``succeeded`` (``crossed`` on a field) when the
-    true tail got past the mission's ``goal_x`` (:func:`mission`), ``failed`` (tail did
-    not pass) otherwise, ``error`` after an error. ``extra.knowledge``: the knowledge
-    source's summary (its mode and cost per period).
+    Outcome, judged at the end by the field's rule
+    (:func:`~snakeshape.experiments.metrics.judge_outcome`) from ground truth: ``failed``
+    (tipped over) when the true body ended on its side or back (roll beyond the stuck
+    rule's ``max_roll``), ``succeeded`` (``crossed`` on a field) when the true tail got
+    past the mission's ``goal_x`` (:func:`mission`), ``failed`` otherwise, ``error``
+    after an error. Without ground truth (hardware) the belief's roll and tail estimate
+    stand in. ``extra.knowledge``: the knowledge source's summary.
     """
-    from snakeshape.experiments.metrics import common_metrics, local_metrics, phase_metrics
+    from snakeshape.experiments.metrics import (
+        common_metrics,
+        judge_outcome,
+        local_metrics,
+        phase_metrics,
+        true_body_roll,
+    )
 
     common = common_metrics(sc, log, twin)
     goal = driver.goal_x
     tail = common.get("tail_x_final_m")
     cleared = None if goal is None or tail is None else bool(tail > goal)
-    if error is not None:
-        outcome = Outcome.ERROR
-        cause: Cause | None = error_cause or Cause.RUN_ERROR
-    elif cleared:
-        outcome, cause = (Outcome.CROSSED if sc.autonomy is not None else Outcome.SUCCEEDED), None
-    else:
-        outcome, cause = Outcome.FAILED, Cause.NOT_CLEARED
+    roll = true_body_roll(twin)
+    if roll is None and driver.belief is not None:
+        roll = driver.belief.pose.roll
+    ended_tipped = roll is not None and abs(roll) > driver.autonomy.rule.max_roll
+    believed = any(e.kind == EventKind.CROSSED for e in driver.events)
+    outcome, cause = judge_outcome(
+        field=sc.autonomy is not None, goal_x=goal, tail_x=tail, ended_tipped=ended_tipped,
+        believed_crossed=believed, error=error, error_cause=error_cause,
+    )  # fmt: skip
     seed = sc.terrain_params.get("seed") if sc.terrain_params else None
     extra = {
         "knowledge": driver.knowledge.summary(),
         "console": {
             "knowledge": driver.knowledge.mode,
+            "ended_tipped": ended_tipped,
             "ended": driver.end_reason or ("error" if error else "time limit"),
             "speed": driver.speed,
             "recoveries_executed": driver.recoveries,

@@ -116,6 +116,42 @@ def _mean(x: np.ndarray) -> float | None:
     return float(np.mean(x)) if x.size else None
 
 
+def true_body_roll(twin: Any) -> float | None:
+    """The body-wide roll now from ground truth [rad] (circular mean of the link rolls),
+    None without ground truth."""
+    rolls = getattr(twin, "roll_angles", None)
+    if not isinstance(twin, GroundTruth) or not callable(rolls):
+        return None
+    r = np.asarray(rolls(), dtype=float)
+    return float(math.atan2(float(np.sin(r).sum()), float(np.cos(r).sum())))
+
+
+def judge_outcome(
+    *,
+    field: bool,
+    goal_x: float | None,
+    tail_x: float | None,
+    ended_tipped: bool,
+    believed_crossed: bool,
+    error: str | None = None,
+    error_cause: Cause | None = None,
+) -> tuple[Outcome, Cause | None]:
+    """The outcome of a run from what is true at its end (the field supervisor's rule).
+
+    An error ends as ``error``; a robot that ended on its side or back (tipped and not
+    righted) failed, cause tipped over, wherever its tail is; a tail past ``goal_x``
+    crossed (a field; ``succeeded`` otherwise); else failed: the pose estimate believed
+    the tail had crossed when the robot said so, else the tail did not pass.
+    """
+    if error is not None:
+        return Outcome.ERROR, error_cause or Cause.RUN_ERROR
+    if ended_tipped:
+        return Outcome.FAILED, Cause.TIPPED_OVER
+    if goal_x is not None and tail_x is not None and tail_x > goal_x:
+        return (Outcome.CROSSED if field else Outcome.SUCCEEDED), None
+    return Outcome.FAILED, Cause.BELIEVED_CROSSED if believed_crossed else Cause.NOT_CLEARED
+
+
 def scripted_metrics(
     sc: Scenario, driver: ScriptedDriver, log: RunLog, twin: Any, recovery: bool, *,
     wall_seconds: float, error: str | None, rate_limited: int, video: str | None,
