@@ -210,7 +210,9 @@ class StuckDetector:
             dm = self._meas[-1] - self._meas[-ns]
             ratio = dm / (self._cmd[-1] - self._cmd[-ns])
             measured = reading.belly_forces
-            forces = np.mean(self._belly, axis=0) if measured is None else measured
+            forces: np.ndarray = (
+                np.mean(self._belly, axis=0) if measured is None else np.asarray(measured)
+            )
             points = locate_stuck_points(forces, r.belly_force)
             if points or measured is None:  # belly sensors that feel nothing overrule it
                 return StuckReport(reading.time, points, float(ratio), math.nan, False)
