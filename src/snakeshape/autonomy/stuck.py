@@ -209,12 +209,10 @@ class StuckDetector:
             assert self._belly is not None
             dm = self._meas[-1] - self._meas[-ns]
             ratio = dm / (self._cmd[-1] - self._cmd[-ns])
-            measured = reading.belly_forces
-            forces: np.ndarray = (
-                np.mean(self._belly, axis=0) if measured is None else np.asarray(measured)
-            )
+            sensed = reading.belly_forces
+            forces = np.mean(self._belly, axis=0) if sensed is None else np.asarray(sensed)
             points = locate_stuck_points(forces, r.belly_force)
-            if points or measured is None:  # belly sensors that feel nothing overrule it
+            if points or sensed is None:  # belly sensors that feel nothing overrule it
                 return StuckReport(reading.time, points, float(ratio), math.nan, False)
         if len(self._cmd) < self._n:
             return None
