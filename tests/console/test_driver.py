@@ -324,14 +324,19 @@ def _known(sc, mode="onboard"):
 def test_flagged_plan_needs_confirmation(sc):
     r, b = _known(sc)
     desk = RecoveryDesk(sc.robot, sc.phases[1].local, 3, 7)
-    desk.set_target((0.25, 0.0, -0.05))  # below Σ_base: flagged
+    desk.set_target((1.5, 0.0, 0.3))  # beyond the middle joint's reach: flagged
     with pytest.raises(SnakeshapeError, match="confirm"):
         desk.execute(r, b)
-    exe, summary = desk.execute(r, b, confirmed=True)
-    assert isinstance(exe, Execute) and "target_below_base" in summary.flags
+    exe, summary = desk.execute(r, b, confirmed=True)  # a confirmable flag: executed
+    assert isinstance(exe, Execute) and "target_unreachable" in summary.flags
+    assert exe.settings.target_point == (1.5, 0.0, 0.3)  # exactly what was previewed
+    desk.set_target((0.25, 0.0, -0.05))  # below Σ_base: no confirmation overrides it
+    for confirmed in (False, True):
+        with pytest.raises(SnakeshapeError, match="target_below_base cannot be confirmed"):
+            desk.execute(r, b, confirmed=confirmed)
     with pytest.raises(SnakeshapeError, match="rear_wheel"):
         desk.set_part(3, 9)
-    with pytest.raises(SnakeshapeError, match="target point"):
+    with pytest.raises(SnakeshapeError, match=r"three numbers within ±2 m, got \(0, inf, 0\)"):
         desk.set_target((0.0, math.inf, 0.0))
 
 
@@ -523,7 +528,7 @@ def test_page_shows_the_knowledge_mode_without_a_browser(sc, tmp_path):
 
     s = ConsoleSession(sc, tmp_path, speed=5.0, time_limit=30.0, report=False,
                        knowledge="oracle")  # fmt: skip
-    app = ConsoleApp(s, "127.0.0.1", 0)
+    app = ConsoleApp(s, "127.0.0.1", 0, start_running=True)
     try:
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and "pose error" not in app.status_md.content:
@@ -731,3 +736,31 @@ def test_a_session_that_crossed_succeeded_as_a_run_would(tmp_path):
         )[0].value
         == "succeeded"
     )
+
+
+def test_the_twin_waits_paused_until_the_first_page(sc, tmp_path):
+    """Nobody watches, nothing moves: the console's twin holds at t = 0 until a page
+    connects (or --start-running)."""
+    pytest.importorskip("viser")
+    pytest.importorskip("mujoco")
+    from types import SimpleNamespace
+
+    from snakeshape.console.app import ConsoleApp
+    from snakeshape.console.session import ConsoleSession
+
+    s = ConsoleSession(sc, tmp_path, speed=5.0, time_limit=30.0, report=False)
+    app = ConsoleApp(s, "127.0.0.1", 0)
+    try:
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (s.status is None or not s.status.paused):
+            time.sleep(0.05)
+        time.sleep(0.5)
+        assert s.status.paused and s.status.k == 0
+        app._on_connect(SimpleNamespace(client_id=1))  # the first page
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and s.status.k < 5:
+            time.sleep(0.05)
+        assert not s.status.paused and s.status.k >= 5
+    finally:
+        app.close()
+        s.stop()

@@ -43,6 +43,8 @@ from snakeshape.console.driver import (
     SetSpeed,
     Step,
 )
+from snakeshape.console.inputs import AXES, format_metres, read_plan_inputs
+from snakeshape.console.plots import scales
 from snakeshape.console.recovery import PagePreview, RecoveryDesk
 from snakeshape.console.scene import TwinScene, moved_body
 from snakeshape.console.session import ConsoleSession
@@ -77,9 +79,12 @@ class ConsoleApp:
     Args:
         session: the session (started here if not yet).
         host, port: where to listen (port 0: any free port).
+        start_running: run the twin at once; by default it waits paused until the first
+            page connects (nobody watches a robot that nobody sees).
     """
 
-    def __init__(self, session: ConsoleSession, host: str = "127.0.0.1", port: int = 8080):
+    def __init__(self, session: ConsoleSession, host: str = "127.0.0.1", port: int = 8080,
+                 start_running: bool = False):  # fmt: skip
         self.session = session
         sc = session.scenario
         self.robot = sc.robot
@@ -106,7 +111,10 @@ class ConsoleApp:
         self._dragging = False
         self._stop = threading.Event()
         self._preview: PagePreview | None = None
-        self._messages: deque[str] = deque(maxlen=4)
+        self._messages: deque[str] = deque(maxlen=6)
+        self._problems: dict[str, str] = {}  # recovery field -> what is wrong with it
+        self._alerted = 0  # the last alert of this run's driver shown
+        self._alert_driver: Any = None
         n = int(PLOT_SECONDS * SCENE_HZ)
         self._t: deque[float] = deque(maxlen=n)
         self._belly: deque[float] = deque(maxlen=n)
@@ -115,6 +123,10 @@ class ConsoleApp:
         self._build_gui()
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
+        # the twin holds until a page is there to see it (a real robot: see Run)
+        self._hold_for_page = not start_running and session.hardware is None
+        if self._hold_for_page:
+            session.send(Pause())
         if not session.alive and not session.done.is_set():
             session.start()
         # warm the preview (first call compiles kernels) off every thread that matters
@@ -163,12 +175,15 @@ class ConsoleApp:
             self.run_btn = gui.add_button_group("Run", ("Pause", "Run", "Step", "Reset"))
             self.speed = gui.add_slider("Speed × real time", 0.25, 20.0, 0.25, self.session.speed)
         with gui.add_folder("Recovery"):
-            self.front = gui.add_number("Front-end wheel", self.desk.part.front_wheel, min=1,
-                                        max=r.n_wheels - 1, step=1)  # fmt: skip
-            self.rear = gui.add_number("Rear-end wheel", self.desk.part.rear_wheel, min=2,
-                                       max=r.n_wheels - 1, step=1)  # fmt: skip
-            self.target = gui.add_vector3("Target p_st (Σ_base) [m]", self.desk.target_point,
-                                          step=0.005)  # fmt: skip
+            # text fields: what the operator types stays as typed (inputs.py reads them)
+            tp = self.desk.target_point
+            self.front = gui.add_text("Front-end wheel", str(self.desk.part.front_wheel))
+            self.rear = gui.add_text("Rear-end wheel", str(self.desk.part.rear_wheel))
+            self.target = tuple(
+                gui.add_text(f"p_st {a} (Σ_base) [m]", format_metres(v))
+                for a, v in zip(AXES, tp, strict=True)
+            )
+            self.inputs_md = gui.add_markdown("")  # what is wrong with a field, in a sentence
             self.suggest_btn = gui.add_button("Suggest", color="violet")
             self.preview_btn = gui.add_button("Preview", color="blue")
             self.confirm = gui.add_checkbox("Confirm flagged plan", False)
@@ -180,17 +195,18 @@ class ConsoleApp:
                 (t0, t0, t0),
                 (up.Series(label="t [s]"), up.Series(label="d_c [m]", stroke="orange", scale="m"),
                  up.Series(label="V2", stroke="steelblue", scale="v2")),
-                title="preview: d_c and V2", height=150, scales={"v2": up.Scale(distr=3)},
+                title="preview: d_c and V2", height=150,
+                scales={"x": up.Scale(time=False), "v2": up.Scale(distr=3)},
             )  # fmt: skip
         with gui.add_folder("Status"):
             self.belly_plot = gui.add_uplot(
                 (t0, t0), (up.Series(label="t [s]"), up.Series(label="belly force [N]",
                                                                stroke="red")),
-                title="belly contact force", height=130,
+                title="belly contact force", height=130, scales=scales(y=t0),
             )  # fmt: skip
             self.dc_plot = gui.add_uplot(
                 (t0, t0), (up.Series(label="t [s]"), up.Series(label="d_c [m]", stroke="orange")),
-                title="d_c (local control)", height=130,
+                title="d_c (local control)", height=130, scales=scales(y=t0),
             )  # fmt: skip
             self.errors_md = gui.add_markdown("")
         with gui.add_folder("Ground truth (display only)", expand_by_default=False):
@@ -206,9 +222,8 @@ class ConsoleApp:
         self.run_btn.on_click(self._on_run)
         self.speed.on_update(self._on_speed)
         self.operator.on_update(self._on_operator)
-        self.front.on_update(self._on_part)
-        self.rear.on_update(self._on_part)
-        self.target.on_update(self._on_target)
+        for h in (self.front, self.rear, *self.target):
+            h.on_update(self._on_input)
         self.suggest_btn.on_click(self._on_suggest)
         self.preview_btn.on_click(self._on_preview)
         self.execute_btn.on_click(self._on_execute)
@@ -235,6 +250,11 @@ class ConsoleApp:
                 self.tabs.values()) + 1  # fmt: skip
             if self.driver_id is None:
                 self.driver_id = client.client_id
+            first = self._hold_for_page
+            self._hold_for_page = False
+        if first:
+            self.session.send(Run())
+            self._say("the first page connected: the twin runs")
         self._refresh_owner()
 
     def _on_disconnect(self, client: Any) -> None:
@@ -268,9 +288,9 @@ class ConsoleApp:
                 you = "you drive" if cid == d else f"you watch (tab {tabs[cid]})"
                 self._client_note(client, you)
 
-    def _client_note(self, client: Any, text: str) -> None:
+    def _client_note(self, client: Any, text: str, title: str = "snakeshape console") -> None:
         with contextlib.suppress(Exception):  # a closing tab
-            client.add_notification("snakeshape console", text, auto_close_seconds=3.0)
+            client.add_notification(title, text, auto_close_seconds=4.0)
 
     def _allowed(self, event: Any) -> bool:
         """True for the driving tab; programmatic updates (client None) are ignored."""
@@ -381,27 +401,53 @@ class ConsoleApp:
             raise SnakeshapeError("no reading yet: the twin is starting")
         return st.reading, st.belief, st.support, st.commanded
 
-    def _on_part(self, event: Any) -> None:
-        if not self._allowed(event):
-            if event.client_id is not None:
-                self.front.value = self.desk.part.front_wheel
-                self.rear.value = self.desk.part.rear_wheel
-            return
-        try:
-            self.desk.set_part(int(self.front.value), int(self.rear.value))
-        except SnakeshapeError as exc:
-            self._say(str(exc))
+    def _show_inputs(self) -> None:
+        """The fields as the desk holds them (after Suggest, a drag, a refused edit)."""
+        self.front.value = str(self.desk.part.front_wheel)
+        self.rear.value = str(self.desk.part.rear_wheel)
+        for h, v in zip(self.target, self.desk.target_point, strict=True):
+            h.value = format_metres(v)
+        self._problems = {}
+        self._mark_inputs()
 
-    def _on_target(self, event: Any) -> None:
+    def _mark_inputs(self) -> None:
+        """Each bad field's sentence under the fields; Preview and Execute blocked while
+        any field is bad."""
+        bad = bool(self._problems)
+        self.inputs_md.content = (
+            "\n\n".join(f"⚠ {m}" for m in self._problems.values()) if bad else ""
+        )
+        self.preview_btn.disabled = bad
+        self.execute_btn.disabled = bad
+
+    def _on_input(self, event: Any) -> None:
         if not self._allowed(event):
             if event.client_id is not None:
-                self.target.value = self.desk.target_point
+                self._show_inputs()  # undo the watcher's edit
             return
-        try:
-            self.desk.set_target(np.asarray(self.target.value, dtype=float))
-        except SnakeshapeError as exc:
-            self._say(str(exc))
-            self.target.value = self.desk.target_point
+        got = read_plan_inputs(self.robot, self.front.value, self.rear.value,
+                               *(h.value for h in self.target))  # fmt: skip
+        self._problems = dict(got.problems)
+        if got.part is not None:
+            self.desk.set_part(got.part.front_wheel, got.part.rear_wheel)
+        if got.target is not None:
+            self.desk.set_target(got.target)
+        self._mark_inputs()
+        self._stale_preview()
+
+    def _stale_preview(self) -> None:
+        """An edited plan is not the previewed one: its ghosts and summary go."""
+        if self._preview is not None:
+            self._preview = None
+            self.scene.show_preview(None)
+            self.preview_md.content = "plan edited: press Preview"
+
+    def _blocked(self) -> bool:
+        """True (and said) while a recovery field is bad: nothing runs on a stale value."""
+        if self._problems:
+            self._say("fix the recovery inputs first: " + "; ".join(self._problems.values()))
+            return True
+        return False
 
     def _on_drag(self, event: Any) -> None:
         phase = getattr(event, "phase", "update")
@@ -417,7 +463,11 @@ class ConsoleApp:
         except SnakeshapeError as exc:
             self._say(str(exc))
             return
-        self.target.value = p
+        for h, v in zip(self.target, p, strict=True):
+            h.value = format_metres(v)
+        self._problems = {k: v for k, v in self._problems.items() if not k.startswith("p_st")}
+        self._mark_inputs()
+        self._stale_preview()
         if phase == "end":
             self._dragging = False
 
@@ -433,13 +483,12 @@ class ConsoleApp:
         except SnakeshapeError as exc:
             self._say(str(exc))
             return
-        self.front.value, self.rear.value = plan.part.front_wheel, plan.part.rear_wheel
-        self.target.value = plan.settings.target_point
+        self._show_inputs()
         self._say(f"suggested: {plan.describe()} ({plan.reason})")
         self._do_preview()
 
     def _on_preview(self, event: Any) -> None:
-        if self._allowed(event):
+        if self._allowed(event) and not self._blocked():
             self._do_preview()
 
     def _do_preview(self) -> PagePreview | None:
@@ -461,7 +510,7 @@ class ConsoleApp:
         self.scene.show_preview(summary)
 
     def _on_execute(self, event: Any) -> None:
-        if not self._allowed(event):
+        if not self._allowed(event) or self._blocked():
             return
         try:
             reading, belief, support, commanded = self._known()
@@ -498,18 +547,24 @@ class ConsoleApp:
 
     # ---------------------------------------------------------- publishing
     def _publish_loop(self) -> None:
+        """Status and alerts first, 10 times a second; scene frames at up to SCENE_HZ,
+        thinned when drawing one takes longer than its share (the status never waits
+        behind the scene)."""
         last_k = -1
         period = 1.0 / SCENE_HZ
         n = 0
+        next_frame = 0.0
         while not self._stop.is_set():
             t0 = time.monotonic()
             try:
+                if n % 2 == 0:
+                    self._publish_status()
                 f = self.session.feed.frame
-                if f is not None and f.k != last_k:
+                if f is not None and f.k != last_k and t0 >= next_frame:
                     last_k = f.k
                     self._publish_frame(f)
-                if n % 4 == 0:
-                    self._publish_status()
+                    cost = time.monotonic() - t0
+                    next_frame = t0 + max(period, 2.0 * cost)  # at most half the time drawing
                 n += 1
             except Exception as exc:  # the page must never stop the twin
                 self._say(f"page update failed: {type(exc).__name__}: {exc}")
@@ -540,9 +595,27 @@ class ConsoleApp:
         self._belly.append(math.nan if fb is None else float(np.sum(fb)))
         self._dc.append(f.d_c)
 
+    def _announce(self, st: Any) -> None:
+        """Each new alert of the session on every tab; the operator control shows the
+        operator in force (autonomy that gave up reads manual at once)."""
+        drv = self.session.driver
+        if drv is not self._alert_driver:  # a new run numbers its alerts from 1
+            self._alert_driver, self._alerted = drv, 0
+        for num, text in st.alerts:
+            if num <= self._alerted:
+                continue
+            self._alerted = num
+            self._say(text)
+            for client in self.server.get_clients().values():
+                self._client_note(client, text, title="alert")
+        op = "autonomous" if st.autonomous else "manual"
+        if self.operator.value != op:
+            self.operator.value = op
+
     def _publish_status(self) -> None:
         st = self.session.status
         if st is not None:
+            self._announce(st)
             mode = "local body shape control" if st.mode == "local" else "shape shift"
             op = "autonomous" if st.autonomous else "manual"
             state = "paused" if st.paused else "running"
@@ -577,9 +650,14 @@ class ConsoleApp:
                                   if errs else "")  # fmt: skip
         if len(self._t) > 1:
             t = np.array(self._t)
-            self.belly_plot.data = (t, np.array(self._belly))
-            dc = np.array(self._dc)
-            self.dc_plot.data = (t, np.where(np.isfinite(dc), dc, np.nan))
+            yb = np.asarray(self._belly, dtype=float)
+            yd = np.asarray(self._dc, dtype=float)
+            pairs = ((self.belly_plot, yb), (self.dc_plot, yd))
+            for plot, y in pairs:
+                sc = scales(y=y)
+                if plot.scales != sc:  # a NaN must not blank the plot: a finite range
+                    plot.scales = sc
+                plot.data = (t, y)
 
     def _knowledge_line(self, st: Any) -> str:
         """The knowledge mode and what the robot knows; the pose error as ground truth."""

@@ -59,7 +59,7 @@ def _cmd_console(args: argparse.Namespace) -> int:
     from snakeshape.experiments.scenario import load_scenario
     from snakeshape.io import prepare_out
 
-    speed = check_speed(args.speed)
+    speed = check_speed(args.speed, "--speed")
     if args.knowledge is not None:
         from snakeshape.drivers.settings import check_knowledge
 
@@ -85,7 +85,7 @@ def _cmd_console(args: argparse.Namespace) -> int:
     session = ConsoleSession(scenario, out, speed, args.time_limit, report=not args.no_report,
                              knowledge=args.knowledge, hardware=hw,
                              port=args.serial_port)  # fmt: skip
-    app = ConsoleApp(session, host, args.port)
+    app = ConsoleApp(session, host, args.port, start_running=args.start_running)
     try:
         robot = "the twin" if hw is None else f"servos on {args.serial_port or hw.hardware.port}"
         _serve(app, f"{scenario.name} on {robot}, knowledge {session.knowledge} (log in {out})")
@@ -126,4 +126,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--hardware", metavar="HW.toml",
                    help="drive the Dynamixel servos described by this hardware file")  # fmt: skip
     c.add_argument("--serial-port", help="serial port (overrides the hardware file's)")
+    c.add_argument("--start-running", action="store_true",
+                   help="run the twin at once (default: it waits paused until the first "
+                        "page connects)")  # fmt: skip
     c.set_defaults(func=_cmd_console)

@@ -144,6 +144,17 @@ ConsoleCommand = (
 )  # fmt: skip
 
 
+#: the robot events the page announces as alerts, in words
+ALERTED_EVENTS = {
+    EventKind.STUCK: "stuck",
+    EventKind.NO_PLAN: "no feasible recovery plan",
+    EventKind.TIPPED: "tipped over",
+    EventKind.RIGHTING: "self-righting",
+    EventKind.RIGHTED: "righted",
+    EventKind.CROSSED: "crossed (as the robot believes)",
+}
+
+
 class ConsoleStatus(NamedTuple):
     """What the page shows, as of the last period (one immutable snapshot)."""
 
@@ -166,17 +177,21 @@ class ConsoleStatus(NamedTuple):
     support: SupportCheck | None = None  # contacts of that belief (the desk's support check)
     estopped: bool = False  # the e-stop is latched (EStop until Release)
     commanded: np.ndarray | None = None  # the controller's joint command (local control's start)
+    alerts: tuple[tuple[int, str], ...] = ()  # the latest alerts (number, text), oldest first
 
 
-def check_speed(speed: float) -> float:
-    """A real-time factor in (0, MAX_SPEED]."""
+def check_speed(speed: float, name: str = "the speed") -> float:
+    """A real-time factor in (0, MAX_SPEED] (``name``: how the message calls it, e.g. the
+    CLI's ``--speed``)."""
     try:
         v = float(speed)
     except (TypeError, ValueError):
-        msg = f"--speed must be a number in (0, {MAX_SPEED}], got {speed!r}"
+        msg = f"{name} must be a number of times real time in (0, {MAX_SPEED:g}], got {speed!r}"
         raise SnakeshapeError(msg) from None
     if not (math.isfinite(v) and 0.0 < v <= MAX_SPEED):
-        raise SnakeshapeError(f"--speed must be in (0, {MAX_SPEED}], got {speed!r}")
+        raise SnakeshapeError(
+            f"{name} must be a number of times real time in (0, {MAX_SPEED:g}], got {speed!r}"
+        )
     return v
 
 
@@ -282,6 +297,11 @@ class ConsoleDriver:
         self.events: list[Event] = []
         self.notes: list[tuple[float, str]] = []  # operator actions, for metrics.json
         self.errors: deque[str] = deque(maxlen=6)
+        #: every change of mode or operator, refused command and robot event, in words:
+        #: (number, text); the page shows each as an alert (numbers only grow)
+        self.alerts: deque[tuple[int, str]] = deque(maxlen=32)
+        self._alerts = 0
+        self._events_alerted = 0
         self.recoveries = 0
         self.end_reason: str | None = None
         self.report: StuckReport | None = None
@@ -379,6 +399,9 @@ class ConsoleDriver:
                 )
                 kind = EventKind.TIPPED if rep.tipped_over else EventKind.STUCK
                 self.events.append(Event(t, kind, "" if rep.tipped_over else where))
+                if rep.tipped_over and self.head != HOLD:  # on its side: stop the head
+                    self.head = HOLD
+                    self._note(t, "tipped over: head stopped (v = 0)")
             self._stuck_now = True
             self._detector_text = describe_report(rep)
         else:
@@ -438,9 +461,23 @@ class ConsoleDriver:
 
     def error(self, message: str) -> None:
         self.errors.append(f"t = {self._t:.2f} s: {message}")
+        self._alert(f"refused: {message}")
 
     def _note(self, t: float, what: str) -> None:
         self.notes.append((t, what))
+        self._alert(what)
+
+    def _alert(self, text: str) -> None:
+        self._alerts += 1
+        self.alerts.append((self._alerts, f"t = {self._t:.2f} s: {text}"))
+
+    def _alert_events(self) -> None:
+        """An alert for each new robot event (stuck, tip-over, righting, crossing)."""
+        for e in self.events[self._events_alerted :]:
+            what = ALERTED_EVENTS.get(e.kind)
+            if what is not None:
+                self._alert(what + (f" ({e.detail})" if e.detail else ""))
+        self._events_alerted = len(self.events)
 
     def _e_stop(self, source: str) -> None:
         """Head to HOLD, operator and local control off: the shape shift at v = 0 keeps
@@ -597,6 +634,7 @@ class ConsoleDriver:
     def _publish(
         self, k: int, t: float, reading: Reading, ctl: SnakeController, head: HeadCommand | None
     ) -> None:
+        self._alert_events()
         now = self.clock()
         if not self.paused:
             self._rate.append((k, now))
@@ -608,7 +646,7 @@ class ConsoleDriver:
             k, t, rtf, self.speed, self.paused, self.autonomous, ctl.mode.value, self.label,
             self._detector_text, self.report, self.head, reading, tuple(self.errors),
             self.end_reason, self.knowledge.mode, self.belief, self.support, self.estopped,
-            ctl.psi_cmd.copy(),
+            ctl.psi_cmd.copy(), tuple(self.alerts),
         )  # fmt: skip
 
 

@@ -40,6 +40,12 @@ from snakeshape.knowledge.belief import Belief
 
 GHOSTS = 4  # preview poses shown (at T/4, T/2, 3T/4, T)
 
+#: preview flags that "confirm flagged plan" cannot override, and why
+NOT_CONFIRMABLE = {
+    "target_below_base": "a target under Σ_base drives the middle joint into the floor; "
+    "raise p_st z above 0",
+}
+
 
 def measured_shape(robot: RobotParams, reading: Reading) -> np.ndarray:
     """The measured joint angles, clipped to the limits (a sensor may read past them)."""
@@ -143,7 +149,8 @@ class RecoveryDesk:
         """New shape target point p_st in Σ_base [m] (finite; |p| ≤ 2 m)."""
         p = np.asarray(point, dtype=float)
         if p.shape != (3,) or not np.all(np.isfinite(p)) or np.max(np.abs(p)) > 2.0:
-            raise SnakeshapeError(f"target point must be 3 finite numbers within ±2 m, got {point}")
+            got = ", ".join(f"{float(v):g}" for v in np.ravel(p))
+            raise SnakeshapeError(f"the target p_st must be three numbers within ±2 m, got ({got})")
         with self._lock:
             tp = (float(p[0]), float(p[1]), float(p[2]))
             self.settings = replace(self.settings, target_point=tp)
@@ -269,9 +276,14 @@ class RecoveryDesk:
         execute exactly what was previewed, or refuse.
 
         Raises:
-            SnakeshapeError: the preview raised a flag and ``confirmed`` is False.
+            SnakeshapeError: the preview raised a flag and ``confirmed`` is False, or a
+                flag no confirmation overrides (:data:`NOT_CONFIRMABLE`).
         """
         summary = self.preview(reading, belief, support, commanded)
+        fixed = [f for f in summary.flags if f in NOT_CONFIRMABLE]
+        if fixed:
+            why = "; ".join(f"{f} cannot be confirmed: {NOT_CONFIRMABLE[f]}" for f in fixed)
+            raise SnakeshapeError("execute refused: " + why)
         if summary.flags and not confirmed:
             raise SnakeshapeError(
                 "execute refused: the preview raised "

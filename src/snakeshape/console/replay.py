@@ -187,6 +187,7 @@ class ReplayApp:
                  scenario: str | None = None):  # fmt: skip
         import viser.uplot as up
 
+        from snakeshape.console.plots import scales
         from snakeshape.console.scene import TwinScene
         from snakeshape.remote.serve import open_viser
 
@@ -214,11 +215,13 @@ class ReplayApp:
         belly = rec.column("belly_force_N")
         self.plot_b = gui.add_uplot((t, belly), (up.Series(label="t [s]"),
                                     up.Series(label="belly force [N]", stroke="red")),
-                                    title="belly contact force", height=140)  # fmt: skip
+                                    title="belly contact force", height=140,
+                                    scales=scales(y=belly))  # fmt: skip
         dc = rec.column("d_c_m")
         self.plot_d = gui.add_uplot((t, dc), (up.Series(label="t [s]"),
                                     up.Series(label="d_c [m]", stroke="orange")),
-                                    title="d_c (local control)", height=140)  # fmt: skip
+                                    title="d_c (local control)", height=140,
+                                    scales=scales(y=dc))  # fmt: skip
         self.playing = False
         self.slider.on_update(self._on_slider)
         self.play.on_click(self._on_play)
