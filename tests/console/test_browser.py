@@ -192,3 +192,87 @@ def test_remote_console_needs_the_token(console, tmp_path):
     finally:
         app.close()
         session.stop()
+
+
+from snakeshape.console.driver import Pause, Run, SetHead  # noqa: E402
+from snakeshape.loop import HOLD  # noqa: E402
+
+
+def _field(page, label):
+    """The text input under a recovery field's label."""
+    return page.get_by_text(label, exact=True).locator("xpath=following::input[1]")
+
+
+def _drive(app, page):
+    page.get_by_role("button", name="Take control").click(force=True)
+    _wait(lambda: app.driver_id is not None, 10, "the page to drive")
+
+
+def test_recovery_fields_keep_what_is_typed_and_block_bad_plans(console):
+    """A typed minus sign stays; an invalid wheel pair is marked at the field with a
+    sentence and blocks Preview and Execute until fixed; a target below Σ_base cannot be
+    confirmed and the page says why."""
+    app, session, browser = console
+    page = browser.new_page(viewport={"width": 1400, "height": 860})
+    page.goto(app.url)
+    _drive(app, page)
+    z = _field(page, "p_st z (Σ_base) [m]")
+    z.fill("")
+    z.press_sequentially("-0.05", delay=60)
+    _wait(lambda: app.desk.target_point[2] == -0.05, 10, "p_st z = -0.05 in the desk")
+    assert z.input_value() == "-0.05"
+    front = _field(page, "Front-end wheel")
+    front.fill("7")  # rear is 7: not a part
+    page.get_by_text("front < rear", exact=False).wait_for(timeout=10_000)
+    execute = page.get_by_role("button", name="Execute")
+    assert execute.is_disabled() and page.get_by_role("button", name="Preview").is_disabled()
+    n_events = len(session.driver.events)
+    execute.click(force=True)
+    time.sleep(0.5)
+    assert len(session.driver.events) == n_events and session.status.mode == "shape_shift"
+    front.fill("3")
+    _wait(lambda: not app._problems, 10, "the fixed field")
+    _wait(lambda: page.get_by_text("front < rear").count() == 0, 10, "the mark cleared")
+    _wait(lambda: not execute.is_disabled(), 10, "Execute enabled")
+    page.get_by_text("Confirm flagged plan").click()
+    execute.click(force=True)
+    page.get_by_text("target_below_base cannot be confirmed", exact=False).first.wait_for(
+        timeout=10_000
+    )
+    assert session.status.mode == "shape_shift"
+    z.fill("0.25")
+    _wait(lambda: app.desk.target_point[2] == 0.25, 10, "p_st z back to 0.25")
+    page.close()
+
+
+def test_keys_and_status_reach_across_the_page_in_time(console):
+    """Key press to the head command in the session, and the session's state to the page,
+    measured while the scene streams (medians printed). The browser's own redraw in
+    software WebGL (swiftshader, no GPU) holds its key events and DOM updates back: on
+    a 2-core machine key to command measured 0.5-1.2 s with the scene streaming and
+    0.2-0.8 s with it static, state to page 0.6-1.4 s and about 0.1 s. The bounds here
+    (3 s) catch a page that falls seconds behind; the goals of a page with a GPU
+    (0.2 s, 0.5 s) cannot be measured on this machine."""
+    app, session, browser = console
+    page = browser.new_page(viewport={"width": 1400, "height": 860})
+    page.goto(app.url)
+    _drive(app, page)
+    page.mouse.click(900, 500)  # focus the page (the scene)
+    delays = []
+    for key in ("ArrowUp", "ArrowDown") * 3:
+        v0 = session.status.head.v_c
+        t0 = time.monotonic()
+        page.keyboard.press(key)
+        _wait(lambda v0=v0: session.status.head.v_c != v0, 5, f"{key} applied")
+        delays.append(time.monotonic() - t0)
+    shown = []
+    for cmd, word in ((Pause(), "paused"), (Run(), "running")) * 2:
+        session.send(cmd)
+        _wait(lambda word=word: session.status.paused == (word == "paused"), 5, word)
+        shown.append(_wait(lambda word=word: page.get_by_text(f"· {word}").count() > 0, 10,
+                           f"'{word}' on the page"))  # fmt: skip
+    key_ms, page_ms = 1e3 * sorted(delays)[2], 1e3 * sorted(shown)[1]
+    print(f"key to command: median {key_ms:.0f} ms; state to page: median {page_ms:.0f} ms")
+    assert key_ms < 3000.0 and page_ms < 3000.0
+    session.send(SetHead(HOLD))
+    page.close()

@@ -52,7 +52,8 @@ from snakeshape.errors import SnakeshapeError
 from snakeshape.loop import HOLD, HeadCommand
 from snakeshape.remote.serve import open_viser
 
-SCENE_HZ = 20.0
+SCENE_HZ = 20.0  # the publisher's rate (status and alerts at half of it)
+FRAME_HZ = 10.0  # scene frames at most this often (each costs the browser a redraw)
 PLOT_SECONDS = 30.0
 KNOWLEDGE_TEXT = {
     "onboard": "onboard (sensed map, estimated pose)",
@@ -564,7 +565,8 @@ class ConsoleApp:
                     last_k = f.k
                     self._publish_frame(f)
                     cost = time.monotonic() - t0
-                    next_frame = t0 + max(period, 2.0 * cost)  # at most half the time drawing
+                    # at most FRAME_HZ, and at most half the time drawing
+                    next_frame = t0 + max(1.0 / FRAME_HZ, 2.0 * cost)
                 n += 1
             except Exception as exc:  # the page must never stop the twin
                 self._say(f"page update failed: {type(exc).__name__}: {exc}")
