@@ -8,7 +8,9 @@ replaying the actuator commands the closed loop sent, period by period, so both
 simulate the same motion and contacts. The ratio loop/bare is the share of wall
 time left to physics (1.0: control, sensing and logging cost nothing); the rest
 of a period is the per-period work of controller, sensors and logging.
-Both run interleaved, five times each, in one process, timed in CPU time of this
+A third arm runs the same closed loop without log files (``log.csv``, ``log.mcap``;
+the memory log stays) to show what writing them costs.
+All run interleaved, five times each, in one process, timed in CPU time of this
 process (``time.process_time``: less disturbed than wall time by other load on a
 shared machine; MuJoCo steps on one thread); the best rate of each is printed.
 Run: ``python benchmarks/bench_twin.py``.
@@ -23,6 +25,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from _timing import environment_line
 
 from snakeshape.experiments.runner import make_twin, run_scenario
 from snakeshape.experiments.scenario import load_scenario
@@ -45,7 +48,8 @@ class _Recorder:
         self.wall = time.process_time() - self.t0
 
 
-def closed(scenario, out: Path) -> tuple[float, list[np.ndarray]]:
+def closed(scenario, out: Path | None) -> tuple[float, list[np.ndarray]]:
+    """The closed loop's rate; ``out`` None: no log files (the memory log only)."""
     rec = _Recorder()
     r = run_scenario(scenario, out, video=False, extra_observers=(rec,))
     return r.metrics.time_s / rec.wall, rec.ctrl
@@ -70,15 +74,20 @@ def scaled(name: str):
 
 
 if __name__ == "__main__":
+    print(f"environment: {environment_line()}")
     for name in ("flat", "stuck-initial"):
         sc = scaled(name)
-        rates: dict[str, list[float]] = {"bare": [], "loop": []}
+        rates: dict[str, list[float]] = {"bare": [], "loop": [], "nolog": []}
         for _ in range(5):
             with tempfile.TemporaryDirectory() as tmp:
                 loop_rate, ctrl = closed(sc, Path(tmp))
             rates["loop"].append(loop_rate)
+            rates["nolog"].append(closed(sc, None)[0])
             rates["bare"].append(bare(sc, ctrl))
-        b, c = max(rates["bare"]), max(rates["loop"])
+        b, c, q = max(rates["bare"]), max(rates["loop"]), max(rates["nolog"])
         per = (1.0 / c - 1.0 / b) * sc.period * 1e6
+        per_q = (1.0 / q - 1.0 / b) * sc.period * 1e6
         print(f"{name:<14s} bare MuJoCo {b:6.1f}x real time   closed loop {c:6.1f}x   "
-              f"loop/bare {c / b:5.2f}   per-period work {per:6.0f} µs")  # fmt: skip
+              f"loop/bare {c / b:5.2f}   per-period work {per:6.0f} µs   "
+              f"(without log files: loop/bare {q / b:5.2f}, {per_q:4.0f} µs; "
+              f"the CSV and ROS 2 logs {per - per_q:4.0f} µs)")  # fmt: skip

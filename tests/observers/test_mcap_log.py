@@ -327,7 +327,8 @@ def test_joint_names(tmp_path):
         McapLog(tmp_path, ROBOT, names[:5])
 
 
-def test_missing_mcap_says_what_to_install(tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "mcap_ros2.writer", None)
+@pytest.mark.parametrize("missing", ["mcap.writer", "mcap_ros2"])
+def test_missing_mcap_says_what_to_install(tmp_path, monkeypatch, missing):
+    monkeypatch.setitem(sys.modules, missing, None)
     with pytest.raises(SnakeshapeError, match=r"pip install 'snakeshape\[logs\]'"):
         McapLog(tmp_path, ROBOT)

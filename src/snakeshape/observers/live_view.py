@@ -56,7 +56,6 @@ class LiveView(RosTopics):
     ):
         try:
             import foxglove
-            from mcap_ros2._dynamic import serialize_dynamic
         except ImportError:
             raise SnakeshapeError(INSTALL_HINT) from None
         check_host(host, allow_remote, "the live view", "--live-host")
@@ -73,11 +72,9 @@ class LiveView(RosTopics):
         except Exception as exc:  # the SDK raises its own error types
             raise SnakeshapeError(f"cannot start the live view on {host}:{port}: {exc}") from None
         self.gate = TokenGate(host, port, self.server.port, what="live view") if remote else None
-        self._encoders: dict[str, Any] = {}
         self._channels: dict[str, Any] = {}
         for topic, (datatype, _) in TOPICS.items():
             text = msgdef(datatype)
-            self._encoders[topic] = serialize_dynamic(datatype, text)[datatype]
             schema = foxglove.Schema(name=datatype, encoding="ros2msg", data=text.encode())
             self._channels[topic] = foxglove.Channel(
                 topic, schema=schema, message_encoding="cdr", context=self._context
@@ -94,8 +91,8 @@ class LiveView(RosTopics):
         super().start(robot, controller, reading)
         self._writer = self._channels  # messages flow from now on
 
-    def _write(self, topic: str, msg: dict[str, Any], ns: int) -> None:
-        self._channels[topic].log(self._encoders[topic](msg), log_time=ns)
+    def _write(self, topic: str, data: bytes, ns: int) -> None:
+        self._channels[topic].log(data, log_time=ns)
 
     def close(self, error: str | None) -> None:
         """Stop serving (idempotent)."""

@@ -1,8 +1,10 @@
 """The run as ``log.mcap``: ROS 2 messages that Foxglove, the ``mcap`` CLI and ``ros2 bag`` read.
 
 :class:`McapLog` is an observer that writes every period as standard ROS 2 messages
-(``sensor_msgs``, ``geometry_msgs``, ``std_msgs``; CDR encoded, schemas as ROS 2
-``.msg`` text) through ``mcap_ros2``. Messages stream to disk in compressed chunks:
+(``sensor_msgs``, ``geometry_msgs``, ``std_msgs``; CDR encoded by
+:mod:`snakeshape.observers.cdr`, byte for byte as ``mcap_ros2`` would, schemas as ROS 2
+``.msg`` text) through ``mcap``'s writer with the ROS 2 profile. Messages stream to
+disk in compressed chunks:
 memory holds one chunk and the chunk index (under 1 kB per chunk of ~85 periods),
 never the messages. The file is finalised (summary and index written) by
 :meth:`McapLog.close`, which the loop calls also after an error or Ctrl-C.
@@ -26,6 +28,7 @@ from snakeshape.interface import RangeScan, Reading, RobotInterface
 from snakeshape.kinematics.robot import RobotParams
 from snakeshape.kinematics.so3 import quat_from_matrix
 from snakeshape.loop import Driver, HeadCommand
+from snakeshape.observers import cdr
 
 INSTALL_HINT = "writing log.mcap needs mcap and mcap-ros2-support: pip install 'snakeshape[logs]'"
 
@@ -150,78 +153,23 @@ TOPICS: dict[str, tuple[str, str]] = {
 
 
 # ------------------------------------------------------------------------- helpers
-def _stamp(ns: int) -> dict[str, int]:
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
-def _header(ns: int, frame_id: str = "") -> dict[str, Any]:
-    return {"stamp": _stamp(ns), "frame_id": frame_id}
-
-
-def _pose(position: np.ndarray, rotation: np.ndarray) -> dict[str, Any]:
-    p = np.asarray(position, dtype=float)
-    w, x, y, z = quat_from_matrix(rotation).tolist()
-    return {
-        "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
-        "orientation": {"x": x, "y": y, "z": z, "w": w},
-    }
-
-
-def _vec3(v: np.ndarray) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _floats(a: Any) -> list[float]:
-    return [] if a is None else np.asarray(a, dtype=float).ravel().tolist()
-
-
-def _joint_state(
-    header: dict[str, Any],
-    names: list[str],
-    position: Any,
-    velocity: Any = None,
-    effort: Any = None,
-) -> dict[str, Any]:
-    """A JointState; a field left None is an empty array (not measured)."""
-    return {
-        "header": header,
-        "name": names,
-        "position": _floats(position),
-        "velocity": _floats(velocity),
-        "effort": _floats(effort),
-    }
-
-
-def _layout(label: str, size: int) -> dict[str, Any]:
-    return {"dim": [{"label": label, "size": size, "stride": size}], "data_offset": 0}
-
-
-def _pose_covariance(position_sigma: np.ndarray, yaw_sigma: float) -> list[float]:
+def _pose_covariance(position_sigma: np.ndarray, yaw_sigma: float) -> np.ndarray:
     """6×6 row-major (x, y, z, rot x, rot y, rot z); roll and pitch are not estimated (0)."""
     c = np.zeros((6, 6))
     c[[0, 1, 2], [0, 1, 2]] = np.square(np.asarray(position_sigma, dtype=float))
     c[5, 5] = float(yaw_sigma) ** 2
-    return c.ravel().tolist()
+    return c
 
 
-def _cloud(scan: RangeScan, ns: int) -> dict[str, Any]:
+def _xyzw(rotation: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat_from_matrix(rotation)
+    return np.array([x, y, z, w])
+
+
+def _returns(scan: RangeScan) -> np.ndarray:
     """The scan's returns (rays without a return dropped) as float32 x, y, z points."""
     pts = scan.points()
-    pts = pts[np.all(np.isfinite(pts), axis=1)].astype("<f4")
-    n = len(pts)
-    return {
-        "header": _header(ns, HEAD_FRAME),
-        "height": 1,
-        "width": n,
-        "fields": [
-            {"name": c, "offset": 4 * i, "datatype": 7, "count": 1} for i, c in enumerate("xyz")
-        ],
-        "is_bigendian": False,
-        "point_step": 12,
-        "row_step": 12 * n,
-        "data": pts.tobytes(),
-        "is_dense": True,
-    }
+    return pts[np.all(np.isfinite(pts), axis=1)].astype("<f4")
 
 
 def default_names(robot: RobotParams) -> tuple[list[str], list[str]]:
@@ -267,6 +215,7 @@ class RosTopics:
         self._truth_pose: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
         self._truth_belly: Callable[[], np.ndarray] | None = None
         self._closed = False
+        self._names_j = b""  # encoded once, at the first period (_blocks)
 
     def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
         """Note the period and whether the robot knows its true pose (the twin)."""
@@ -291,9 +240,20 @@ class RosTopics:
             "time": "k * period_s from the step count; 0 at the start",
         }
 
-    def _write(self, topic: str, msg: dict[str, Any], ns: int) -> None:
-        """Send one message (``TOPICS[topic]``'s type) stamped ``ns``."""
+    def _write(self, topic: str, data: bytes, ns: int) -> None:
+        """Send one CDR-encoded message (``TOPICS[topic]``'s type) stamped ``ns``."""
         raise NotImplementedError
+
+    def _blocks(self) -> None:
+        """The constant parts of the messages, encoded once (names, layouts)."""
+        r = self.robot
+        self._names_j = cdr.string_block(self.joint_names)
+        self._names_w = cdr.string_block(self.wheel_names)
+        self._lay_links = cdr.layout_block("link", r.n_links)
+        self._lay_joints = cdr.layout_block("joint", r.n_joints)
+        self._lay_wheels = cdr.layout_block("wheel motor", 2 * r.n_wheels)
+        self._lay_head = cdr.layout_block(HEAD_COMMAND_LABEL, 4)
+        self._head = np.zeros(4)
 
     def record(
         self, k: int, reading: Reading, cmd: Command, head: HeadCommand, driver: Driver
@@ -301,74 +261,47 @@ class RosTopics:
         """Write period ``k``'s messages, stamped ``k * period``."""
         if self._writer is None or self._closed:
             return
+        if not self._names_j:
+            self._blocks()
         ns = round(k * self.period * 1e9)
-        hdr = _header(ns)
-        w = self._write
-        js = _joint_state
-        w(
-            "/joint_states",
-            js(hdr, self.joint_names, reading.joint_angles, reading.joint_speeds),
-            ns,
-        )
-        wheels = js(hdr, self.wheel_names, None, reading.wheel_speeds, reading.wheel_torques)
-        w("/wheel_states", wheels, ns)
-        w("/joint_command", js(hdr, self.joint_names, cmd.joint_targets), ns)
-        w("/wheel_command", js(hdr, self.wheel_names, None, cmd.wheel_speeds), ns)
-        w(
-            "/imu",
-            {
-                "header": _header(ns, HEAD_FRAME),
-                "orientation_covariance": [-1.0] + [0.0] * 8,  # no orientation measured
-                "angular_velocity": _vec3(reading.imu_gyro),
-                "linear_acceleration": _vec3(reading.imu_acc),
-            },
-            ns,
-        )
+        w, js = self._write, cdr.joint_state
+        nj, nw = self._names_j, self._names_w
+        w("/joint_states", js(ns, nj, reading.joint_angles, reading.joint_speeds), ns)
+        w("/wheel_states", js(ns, nw, None, reading.wheel_speeds, reading.wheel_torques), ns)
+        w("/joint_command", js(ns, nj, cmd.joint_targets), ns)
+        w("/wheel_command", js(ns, nw, None, cmd.wheel_speeds), ns)
+        w("/imu", cdr.imu(ns, HEAD_FRAME, reading.imu_gyro, reading.imu_acc), ns)
+        fma = cdr.float64_multi_array
         if reading.belly_forces is not None:  # a robot without belly sensors: none
-            belly = _floats(reading.belly_forces)
-            w("/belly_forces", {"layout": _layout("link", len(belly)), "data": belly}, ns)
-        jc, wc = _floats(reading.joint_currents), _floats(reading.wheel_currents)
-        w("/joint_currents", {"layout": _layout("joint", len(jc)), "data": jc}, ns)
-        w("/wheel_currents", {"layout": _layout("wheel motor", len(wc)), "data": wc}, ns)
-        w(
-            "/head_command",
-            {
-                "layout": _layout(HEAD_COMMAND_LABEL, 4),
-                "data": [float(v) for v in (head.v_c, head.kappa_y, head.kappa_p, head.roll)],
-            },
-            ns,
-        )
+            w("/belly_forces", fma(self._lay_links, reading.belly_forces), ns)
+        w("/joint_currents", fma(self._lay_joints, reading.joint_currents), ns)
+        w("/wheel_currents", fma(self._lay_wheels, reading.wheel_currents), ns)
+        h = self._head
+        h[0], h[1], h[2], h[3] = head.v_c, head.kappa_y, head.kappa_p, head.roll
+        w("/head_command", fma(self._lay_head, h), ns)
         label = str(driver.label)
         if label != self._label:
             self._label = label
-            w("/mode", {"data": label}, ns)
+            w("/mode", cdr.string(label), ns)
         mode = str(cmd.mode)
         if mode != self._mode:
             self._mode = mode
-            w("/controller_mode", {"data": mode}, ns)
+            w("/controller_mode", cdr.string(mode), ns)
         self._write_events(driver, ns)
         belief = getattr(driver, "belief", None)
         pose = getattr(belief, "pose", None)
         if pose is not None:
-            w(
-                "/pose_estimate",
-                {
-                    "header": _header(ns, MISSION_FRAME),
-                    "pose": {
-                        "pose": _pose(pose.position, pose.rotation),
-                        "covariance": _pose_covariance(pose.position_sigma, pose.yaw_sigma),
-                    },
-                },
-                ns,
-            )
+            cov = _pose_covariance(pose.position_sigma, pose.yaw_sigma)
+            w("/pose_estimate", cdr.pose_with_covariance_stamped(
+                ns, MISSION_FRAME, pose.position, _xyzw(pose.rotation), cov), ns)  # fmt: skip
         if self._truth_pose is not None:
             p, R = self._truth_pose()
-            w("/ground_truth/pose", {"header": _header(ns, WORLD_FRAME), "pose": _pose(p, R)}, ns)
+            w("/ground_truth/pose", cdr.pose_stamped(ns, WORLD_FRAME, p, _xyzw(R)), ns)
         if self._truth_belly is not None:
-            tb = _floats(self._truth_belly())
-            w("/ground_truth/belly_forces", {"layout": _layout("link", len(tb)), "data": tb}, ns)
+            w("/ground_truth/belly_forces", fma(self._lay_links, self._truth_belly()), ns)
         if reading.range_scan is not None:
-            w("/range_scan/points", _cloud(reading.range_scan, ns), ns)
+            w("/range_scan/points", cdr.point_cloud(ns, HEAD_FRAME, _returns(reading.range_scan)),
+              ns)  # fmt: skip
         self.steps += 1
 
     def _write_events(self, driver: Driver, ns: int) -> None:
@@ -382,7 +315,8 @@ class RosTopics:
             kind, detail = str(getattr(e, "kind", "")), str(getattr(e, "detail", "") or "")
             t = getattr(e, "t", None)
             e_ns = round(t * 1e9) if isinstance(t, int | float) and math.isfinite(t) else ns
-            self._write("/events", {"data": f"{kind}: {detail}" if detail else kind}, max(0, e_ns))
+            text = f"{kind}: {detail}" if detail else kind
+            self._write("/events", cdr.string(text), max(0, e_ns))
         self._n_events = len(events)
 
     def close(self, error: str | None) -> None:
@@ -409,15 +343,18 @@ class McapLog(RosTopics):
         joint_names: Sequence[str] | None = None,
     ):
         try:
-            from mcap_ros2.writer import Writer
+            import mcap_ros2  # noqa: F401  (the ROS 2 profile's reader; the tests decode with it)
+            from mcap.writer import CompressionType, Writer
         except ImportError:
             raise SnakeshapeError(INSTALL_HINT) from None
+        self._zstd = CompressionType.ZSTD
         super().__init__(robot_params, joint_names)
         self._writer_class = Writer
         p = Path(path)
         self.path = p / "log.mcap" if p.is_dir() else p
         self._file: Any = None
-        self._schemas: dict[str, Any] = {}
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
 
     # -- observer protocol
     def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
@@ -428,19 +365,25 @@ class McapLog(RosTopics):
         except OSError as exc:
             raise SnakeshapeError(f"cannot write {self.path}: {exc.strerror or exc}") from None
         try:
-            self._writer = self._writer_class(self._file, chunk_size=CHUNK_SIZE)
-            for datatype in {t for t, _ in TOPICS.values()}:
-                self._schemas[datatype] = self._writer.register_msgdef(datatype, msgdef(datatype))
-            self._writer.add_metadata("snakeshape", self.metadata())
+            wr = self._writer_class(self._file, chunk_size=CHUNK_SIZE, compression=self._zstd)
+            wr.start(profile="ros2", library="snakeshape")
+            self._schemas = {
+                datatype: wr.register_schema(datatype, "ros2msg", msgdef(datatype).encode())
+                for datatype in {t for t, _ in TOPICS.values()}
+            }
+            wr.add_metadata("snakeshape", self.metadata())
+            self._writer = wr
         except BaseException:
             self._writer = None
             self._file.close()
             raise
 
-    def _write(self, topic: str, msg: dict[str, Any], ns: int) -> None:
-        self._writer.write_message(
-            topic, self._schemas[TOPICS[topic][0]], msg, log_time=ns, publish_time=ns
-        )
+    def _write(self, topic: str, data: bytes, ns: int) -> None:
+        ch = self._channels.get(topic)
+        if ch is None:  # a channel appears with its first message
+            ch = self._writer.register_channel(topic, "cdr", self._schemas[TOPICS[topic][0]])
+            self._channels[topic] = ch
+        self._writer.add_message(ch, log_time=ns, data=data, publish_time=ns)
 
     def close(self, error: str | None) -> None:
         """Write the run's end (steps, error) and the summary; close the file (once)."""
