@@ -30,13 +30,26 @@ compile with SciPy installed).
 from __future__ import annotations
 
 import math
+import os
 from typing import NamedTuple
 
 import numpy as np
 
 from snakeshape.control.trajectory import BREAK_TOL, TargetTrajectory
+from snakeshape.errors import SnakeshapeError
+
+#: ``SNAKESHAPE_CONTROL_BACKEND=numpy`` runs the numpy path although numba is installed
+#: (the test suite runs once this way too: a result that holds on one floating-point
+#: path only is a pinned trajectory); ``auto`` (or unset): numba when installed.
+BACKEND_ENV = "SNAKESHAPE_CONTROL_BACKEND"
+_forced = os.environ.get(BACKEND_ENV, "auto").strip().lower() or "auto"
+if _forced not in ("auto", "numpy"):
+    raise SnakeshapeError(f"the environment variable {BACKEND_ENV} must be auto or numpy, "
+                          f"got {_forced!r}")  # fmt: skip
 
 try:  # pragma: no cover - depends on the install
+    if _forced == "numpy":
+        raise ImportError(f"{BACKEND_ENV}=numpy")
     from numba import njit
 
     AVAILABLE = True
