@@ -27,8 +27,15 @@ def test_bytes_equal_mcap_ros2(seed):
     pos, vel = rng.standard_normal(len(names)), rng.standard_normal(len(names))
     eff = None if seed % 2 else rng.standard_normal(len(names))
     enc = _encoder("sensor_msgs/msg/JointState")
-    want = enc({"header": _hdr(ns, frame), "name": names, "position": pos.tolist(),
-                "velocity": vel.tolist(), "effort": [] if eff is None else eff.tolist()})
+    want = enc(
+        {
+            "header": _hdr(ns, frame),
+            "name": names,
+            "position": pos.tolist(),
+            "velocity": vel.tolist(),
+            "effort": [] if eff is None else eff.tolist(),
+        }
+    )
     got = cdr.joint_state(ns, cdr.string_block(names), pos, vel, eff, frame_id=frame)
     assert got == want
 
