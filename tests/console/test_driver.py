@@ -764,3 +764,28 @@ def test_the_twin_waits_paused_until_the_first_page(sc, tmp_path):
     finally:
         app.close()
         s.stop()
+
+
+def test_the_camera_follows_the_robot_until_freed(sc, tmp_path):
+    """Each tab's camera moves with the head (view angle kept), not under a centimetre."""
+    pytest.importorskip("viser")
+    pytest.importorskip("mujoco")
+    from types import SimpleNamespace
+
+    from snakeshape.console.app import ConsoleApp
+    from snakeshape.console.session import ConsoleSession
+
+    s = ConsoleSession(sc, tmp_path, time_limit=5.0, realtime=False, report=False)
+    app = ConsoleApp(s, "127.0.0.1", 0)
+    try:
+        cam = SimpleNamespace(position=(1.0, -1.5, 0.75), look_at=(0.3, 0.0, 0.05))
+        app.server.get_clients = lambda: {7: SimpleNamespace(camera=cam)}
+        app._follow_camera(np.array([0.0, 0.0, 0.06]))
+        app._follow_camera(np.array([0.005, 0.0, 0.06]))  # under a centimetre: no move
+        assert cam.position == (1.0, -1.5, 0.75)
+        app._follow_camera(np.array([-0.2, 0.1, 0.06]))
+        np.testing.assert_allclose(cam.position, (0.8, -1.4, 0.75))
+        np.testing.assert_allclose(cam.look_at, (0.1, 0.1, 0.05))
+    finally:
+        app.close()
+        s.stop()

@@ -114,6 +114,7 @@ class ConsoleApp:
         self._preview: PagePreview | None = None
         self._messages: deque[str] = deque(maxlen=6)
         self._problems: dict[str, str] = {}  # recovery field -> what is wrong with it
+        self._followed: np.ndarray | None = None  # the head position the cameras follow
         self._alerted = 0  # the last alert of this run's driver shown
         self._alert_driver: Any = None
         n = int(PLOT_SECONDS * SCENE_HZ)
@@ -175,6 +176,7 @@ class ConsoleApp:
             self.stop_head = gui.add_button("Stop head", color="gray")
             self.run_btn = gui.add_button_group("Run", ("Pause", "Run", "Step", "Reset"))
             self.speed = gui.add_slider("Speed × real time", 0.25, 20.0, 0.25, self.session.speed)
+            self.follow = gui.add_checkbox("Camera follows the robot", True)
         with gui.add_folder("Recovery"):
             # text fields: what the operator types stays as typed (inputs.py reads them)
             tp = self.desk.target_point
@@ -585,6 +587,10 @@ class ConsoleApp:
             est = (belief.pose.position, belief.pose.rotation)
             ghost = moved_body(belief.body, est, f.truth)
             self.pose_error = float(np.linalg.norm(belief.pose.position - f.truth[0]))
+        if self.follow.value:
+            self._follow_camera(belief.pose.position)
+        else:
+            self._followed = None
         with self.server.atomic():
             forces = belief.belly_forces(f.reading)  # measured, else estimated from the servos
             self.scene.update(belief.body, forces, part, report, target)
@@ -613,6 +619,23 @@ class ConsoleApp:
         op = "autonomous" if st.autonomous else "manual"
         if self.operator.value != op:
             self.operator.value = op
+
+    def _follow_camera(self, head: np.ndarray) -> None:
+        """Move every tab's camera (position and look-at) with the head's believed
+        position, keeping the operator's view angle; untick the box to free it."""
+        head = np.asarray(head, dtype=float)
+        last, self._followed = self._followed, head.copy()
+        if last is None:
+            return
+        d = head - last
+        if float(np.hypot(d[0], d[1])) < 0.01 and abs(float(d[2])) < 0.01:
+            self._followed = last  # under a centimetre: wait, do not jitter
+            return
+        for client in self.server.get_clients().values():
+            with contextlib.suppress(Exception):  # a closing tab
+                cam = client.camera
+                cam.position = tuple(np.asarray(cam.position, dtype=float) + d)
+                cam.look_at = tuple(np.asarray(cam.look_at, dtype=float) + d)
 
     def _publish_status(self) -> None:
         st = self.session.status
