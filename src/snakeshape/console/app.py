@@ -666,7 +666,7 @@ class ConsoleApp:
                 f"{self._knowledge_line(st)}\n\n"
                 f"log: `{self.session.out}/log.csv`"
             )
-            errs = list(st.errors) + list(self._messages)
+            errs = list(self._messages)  # the driver's errors arrive as alerts
         else:
             errs = list(self._messages)
         if self.session.failure:

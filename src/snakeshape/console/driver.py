@@ -461,7 +461,7 @@ class ConsoleDriver:
 
     def error(self, message: str) -> None:
         self.errors.append(f"t = {self._t:.2f} s: {message}")
-        self._alert(f"refused: {message}")
+        self._alert(message)
 
     def _note(self, t: float, what: str) -> None:
         self.notes.append((t, what))
