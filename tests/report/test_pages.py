@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import html
 import json
@@ -122,6 +123,11 @@ def _chromium_screenshot(page: Path, png: Path) -> np.ndarray:
             tab = browser.new_page(viewport={"width": 1200, "height": 900})
             tab.goto(page.resolve().as_uri())
             tab.wait_for_load_state("load")
+            with contextlib.suppress(Exception):  # wait on state: every image decoded
+                tab.wait_for_function(
+                    "[...document.images].every(i => i.complete && i.naturalWidth > 0)",
+                    timeout=15_000,
+                )
             broken = tab.evaluate(
                 "[...document.images].filter(i => !i.complete || i.naturalWidth === 0).length"
             )
