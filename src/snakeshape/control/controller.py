@@ -17,6 +17,8 @@ most ``joint_speed_limit · dt`` per period (counted in ``rate_limited_count``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import replace
 from enum import StrEnum
 from typing import NamedTuple
 
@@ -24,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from snakeshape.control.local_control import LocalController, LocalSettings, LocalStep
+from snakeshape.control.multi_part import MultiLocalController, check_parts, check_targets
 from snakeshape.control.shape_shift import ShapeShift, joint_arclengths
 from snakeshape.control.wheels import local_wheel_speeds
 from snakeshape.errors import SnakeshapeError
@@ -101,13 +104,17 @@ class SnakeController:
         self.mode = Mode.SHAPE_SHIFT
         self.psi_cmd = self.shape_shift.current().joint_targets.copy()
         self.part: DeformingPart | None = None
-        self.local: LocalController | None = None
+        #: the deforming parts in local mode, head to tail (``part`` is the first)
+        self.parts: tuple[DeformingPart, ...] = ()
+        self.local: LocalController | MultiLocalController | None = None
         self.k_local = 0  # control periods since the switch to local control
         self._frozen_track: CurvatureTrack | None = None
         self.rate_limited_count = 0  # periods in which a joint command was rate limited
         self._s_frozen = 0.0
-        self._trail = slice(0, 0)
+        self._deform: slice | np.ndarray = slice(0, 0)
+        self._trail: slice | np.ndarray = slice(0, 0)
         self._trail_edges = np.zeros(0)
+        self._trail_shift = np.zeros(0)
         self._trail_yaw = np.zeros(0, dtype=bool)
 
     @classmethod
@@ -143,18 +150,74 @@ class SnakeController:
                 f"target_point z must be ≥ 0 in Σ_base (above the deforming part), "
                 f"got {settings.target_point[2]}; preview it and pass force=True to insist"
             )
-        self.part = part
         self.local = LocalController(part, settings, self.psi_cmd[part.joint_slice])
+        self._enter_local((part,), part.joint_slice, part.trailing_joints(), np.ones(0))
+
+    def start_local_parts(
+        self,
+        parts: Sequence[DeformingPart],
+        targets: Sequence[ArrayLike],
+        settings: LocalSettings,
+        force: bool = False,
+    ) -> None:
+        """Switch to local body shape control of several parts at once (docs/method.md §4c).
+
+        Args:
+            parts: disjoint deforming parts, head to tail, at least one joint apart.
+            targets: one shape target point per part, in that part's Σ_base now; kept
+                fixed in the world from then on.
+            settings: gains, weights and T shared by all parts (``target_point`` and
+                ``extra_targets`` unused).
+            force: accept a target below its part's Σ_base xy-plane.
+
+        The joints between parts and behind the last follow the stored curve shifted
+        toward the head by the contractions of the parts ahead of them (σ_t each).
+        One part is :meth:`start_local` exactly.
+        """
+        ps = check_parts(parts)
+        tps = check_targets(targets, len(ps))
+        if ps[0].robot != self.robot:
+            raise SnakeshapeError("the deforming parts were made for another robot")
+        if len(ps) == 1:
+            self.start_local(ps[0], replace(settings, target_point=tps[0], extra_targets=()), force)
+            return
+        for i, tp in enumerate(tps):
+            if tp[2] < 0.0 and not force:
+                raise SnakeshapeError(
+                    f"target point {i + 1} z must be ≥ 0 in its part's Σ_base, got {tp[2]}; "
+                    "preview it and pass force=True to insist"
+                )
+        self.local = MultiLocalController(ps, tps, settings, self.psi_cmd)
+        deform = self.local.layout.deforming
+        n = self.robot.n_joints
+        follow = np.setdiff1d(np.arange(ps[0].last_joint, n), deform)
+        # parts ahead of each follower (all of them end before it): its shift in σ_t
+        ahead = np.array([sum(p.last_joint <= i for p in ps) for i in follow], dtype=float)
+        self._enter_local(ps, deform, follow, ahead)
+
+    def _enter_local(
+        self,
+        parts: tuple[DeformingPart, ...],
+        deform: slice | np.ndarray,
+        trail: slice | np.ndarray,
+        shift: np.ndarray,
+    ) -> None:
+        self.part = parts[0]
+        self.parts = parts
         self.k_local = 0
         self._frozen_track = self.shape_shift.track.copy()
         self._s_frozen = self.shape_shift.s_head
-        # trailing joints' window edges on the frozen curve: [s_i - l, s_i + l] (shifted
-        # by σ_t each period); [lo..., hi...] so that one interpolation pass gives both
-        self._trail = part.trailing_joints()
+        # following joints' window edges on the frozen curve: [s_i - l, s_i + l] (shifted
+        # by σ_t times the parts ahead each period); [lo..., hi...] so that one
+        # interpolation pass gives both
+        self._deform = deform
+        self._trail = trail
+        idx = np.arange(self.robot.n_joints)[trail]
         l = self.robot.link_length
-        s_tr = joint_arclengths(self.robot, self._s_frozen)[self._trail]
+        s_tr = joint_arclengths(self.robot, self._s_frozen)[idx]
         self._trail_edges = np.concatenate([s_tr - l, s_tr + l])
-        self._trail_yaw = np.arange(self._trail.start, self._trail.stop) % 2 == 0
+        self._trail_shift = np.concatenate([shift, shift]) if shift.size else np.ones(0)
+        self._trail_yaw = idx % 2 == 0
         self.mode = Mode.LOCAL
 
     def resume_shape_shift(self) -> None:
@@ -163,6 +226,7 @@ class SnakeController:
         self.mode = Mode.SHAPE_SHIFT
         self.local = None
         self.part = None
+        self.parts = ()
 
     def rebuild_curve(self, psi: ArrayLike) -> None:
         """Shape shift's curve rebuilt (Eq. 17) from joint angles ``psi`` at the present
@@ -220,7 +284,7 @@ class SnakeController:
         sb = self.local.settings.switch_back_after
         if sb is not None and (self.k_local + steps) * self.dt >= sb - 1e-9:
             raise SnakeshapeError("rollout_local: the switch back falls inside the rollout")
-        if self.local.backend == "numba":
+        if self.local.backend == "numba" and isinstance(self.local, LocalController):
             return self._rollout_compiled(steps)
         return self._rollout_stepped(steps)
 
@@ -229,7 +293,8 @@ class SnakeController:
         part = self.part
         psi = np.empty((steps + 1, self.robot.n_joints))
         psi[0] = self.psi_cmd
-        err, u = np.empty((steps, 6)), np.empty((steps, part.n_c))
+        err = np.empty((steps, 6 * len(self.parts)))
+        u = np.empty((steps, np.arange(self.robot.n_joints)[self._deform].size))
         rows = np.empty((6, steps))  # d_c, V, V2, sigma_min, speed_scale
         height = np.empty(steps + 1)
         mid = part.middle_index
@@ -247,7 +312,7 @@ class SnakeController:
     def _rollout_compiled(self, steps: int) -> LocalRollout:
         from snakeshape.control import kernels as _kernels
 
-        assert self.part is not None and self.local is not None
+        assert self.part is not None and isinstance(self.local, LocalController)
         assert self._frozen_track is not None
         part, robot, dt = self.part, self.robot, self.dt
         l, T = robot.link_length, self.local.settings.T
@@ -276,23 +341,29 @@ class SnakeController:
     def _local_step(self, meas: np.ndarray) -> Command:
         assert self.part is not None and self.local is not None
         part, robot, dt = self.part, self.robot, self.dt
-        sl = part.joint_slice
+        sl = self._deform
         band = self.local.settings.safety_band
         lim = robot.joint_limits
-        info = self.local.step(meas[sl], self.t_local)
+        if isinstance(self.local, LocalController):
+            info = self.local.step(meas[sl], self.t_local)
+        else:
+            info = self.local.step(meas, self.t_local)
         new = self.psi_cmd.copy()
         dc = new[sl] + dt * info.u
         np.minimum(dc, meas[sl] + band, out=dc)
         np.maximum(dc, meas[sl] - band, out=dc)
         new[sl] = dc
-        # trailing part: the stored curve shifted toward the head by σ_t
+        # following joints: the stored curve shifted toward the head by σ_t per part ahead
         T = self.local.settings.T
         t1 = (self.k_local + 1) * dt
         l = robot.link_length
         sigma = l * min(2.0 * t1 / T, 2.0)
         assert self._frozen_track is not None
         tr, m = self._trail, self._trail_edges.size // 2
-        fy, fp = self._frozen_track.cumulative(self._trail_edges + sigma)  # one pass
+        if self._trail_shift.size:  # several parts: each follower shifts by its parts ahead
+            fy, fp = self._frozen_track.cumulative(self._trail_edges + sigma * self._trail_shift)
+        else:
+            fy, fp = self._frozen_track.cumulative(self._trail_edges + sigma)  # one pass
         new[tr] = np.where(self._trail_yaw, fy[:m] - fy[m:], fp[:m] - fp[m:])  # -∫κ, Eq. 3
         new = self._limit_rate(new)
         np.minimum(new, lim, out=new)

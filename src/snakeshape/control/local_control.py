@@ -119,6 +119,8 @@ class LocalStep(NamedTuple):
         damping: λ used in J†.
         speed_scale: factor (≤ 1) applied to keep within the speed limit.
         u_ctrl, u_evl: the two components of Eq. 7 before speed limiting.
+        d_c_parts: each part's distance to its target with several parts
+            (:mod:`snakeshape.control.multi_part`); empty for one part.
     """
 
     u: np.ndarray
@@ -134,6 +136,7 @@ class LocalStep(NamedTuple):
     speed_scale: float
     u_ctrl: np.ndarray
     u_evl: np.ndarray
+    d_c_parts: tuple[float, ...] = ()
 
 
 class LocalController:
