@@ -41,7 +41,7 @@ def test_gradient_of_the_multi_part_evaluation_matches_finite_differences(seed, 
     psi = rng.uniform(-0.6, 0.6, ROBOT.n_joints)
     targets = world_targets([P1, P2], psi, [(0.2, 0.01, 0.15), (0.1, -0.02, 0.2)])
     w = EvaluationWeights(a1=1.5, a2=a2, a3=2.0, psi_th=0.2)
-    V, g = multi_evaluation([P1, P2], psi, targets, w)
+    _, g = multi_evaluation([P1, P2], psi, targets, w)
     fd = _fd(
         lambda q: multi_evaluation([P1, P2], q, targets, w)[0], psi, ChainLayout([P1, P2]).deforming
     )

@@ -16,10 +16,17 @@ same automatically:
    given the contacts now, it also checks that the centre of mass stays over the
    support polygon of the contacts the arch keeps (``support_check``).
 3. **Choice.** A candidate passes with no flag (joint limit, excessive input,
-   singularity, target below base, centre of mass outside the support) and a lift
-   of at least ``min_clearance`` at every stuck point; the first passing candidate
-   in candidate order wins: the span of Exp. 4.1 first, the stuck point centred in
-   the part.
+   singularity, target below base, centre of mass outside the support, a part of
+   the body outside the arch pressed into the mapped ground or a located obstacle)
+   and a lift of at least ``min_clearance`` at every stuck point; the first passing
+   candidate in candidate order wins: the span of Exp. 4.1 first, the stuck point
+   centred in the part.
+4. **Several parts** (docs/method.md §4c). When no single arch passes for two or
+   more stuck points, :func:`multi_part_plans` splits them head to tail into groups,
+   gives each group a disjoint part, and previews the parts together; each part
+   behind the first aims at its stuck point fixed in the world (it slides toward the
+   head while the parts ahead contract), and the lift is measured under each stuck
+   point's place in the world.
 
 :func:`paper_plan` is the paper's fixed setting for comparison: the span of
 Exp. 4.1 (four wheel intervals, the stuck interval second) and p_st = (0.25, 0, 0.25).
@@ -33,8 +40,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from snakeshape.autonomy.preview import SupportCheck, preview
+from snakeshape.autonomy.preview import SupportCheck, TerrainCheck, preview
 from snakeshape.autonomy.stuck import StuckPoint
+from snakeshape.control.controller import SnakeController
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import SnakeshapeError, require_positive
 from snakeshape.kinematics.deforming import F_BASE, DeformingPart
@@ -54,6 +62,9 @@ class PlannerSettings:
     support_check: bool = True  # flag plans whose preview leaves the CoM off the support
     min_support_margin: float = 0.0  # [m] the flag's threshold
     end_wheel_reach: float = 0.08  # [m] an end wheel this close above ground supports the arch
+    terrain_check: bool = True  # flag plans that press the body outside the arch into the ground
+    multi_part: bool = True  # several disjoint parts where no single arch passes
+    max_multi_candidates: int = 8
     base: LocalSettings = field(default_factory=LocalSettings)
 
     def __post_init__(self) -> None:
@@ -66,6 +77,10 @@ class PlannerSettings:
         require_positive("min_clearance", self.min_clearance)
         if self.max_candidates < 1:
             raise SnakeshapeError(f"max_candidates must be ≥ 1, got {self.max_candidates}")
+        if self.max_multi_candidates < 0:
+            raise SnakeshapeError(
+                f"max_multi_candidates must be ≥ 0, got {self.max_multi_candidates}"
+            )
 
 
 class Verdict(enum.StrEnum):
@@ -77,9 +92,20 @@ class Verdict(enum.StrEnum):
     FIXED = "paper setting"  # the paper's fixed setting, not previewed
 
 
+PlanKey = tuple[float, ...]
+"""A plan's name in a tried-plan list: (front, rear, height) of one part, then
+(front, rear) of each further part."""
+
+Point = tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class RecoveryPlan:
-    """A deforming part and settings, with what the preview said of them."""
+    """A deforming part and settings, with what the preview said of them.
+
+    ``more``: further deforming parts behind ``part``, each with its target point in
+    its own Σ_base (run together: :meth:`SnakeController.start_local_parts`).
+    """
 
     part: DeformingPart
     settings: LocalSettings
@@ -87,11 +113,35 @@ class RecoveryPlan:
     clearance: float  # smallest lift of a stuck point in the preview [m]
     joint_ratio: float
     flags: tuple[str, ...]
-    key: tuple[int, int, float]
+    key: PlanKey
+    more: tuple[tuple[DeformingPart, Point], ...] = ()
 
     @property
     def passed(self) -> bool:
         return self.verdict in (Verdict.OK, Verdict.FIXED)
+
+    @property
+    def parts(self) -> tuple[DeformingPart, ...]:
+        """Every deforming part, head to tail."""
+        return (self.part, *(p for p, _ in self.more))
+
+    @property
+    def targets(self) -> tuple[Point, ...]:
+        """Each part's target point, in its own Σ_base."""
+        return (self.settings.target_point, *(t for _, t in self.more))
+
+    def start(self, controller: SnakeController, force: bool = False) -> None:
+        """Switch ``controller`` to this plan's local control (switch back left to the caller)."""
+        ls = replace(self.settings, switch_back_after=None)
+        if self.more:
+            controller.start_local_parts(self.parts, self.targets, ls, force)
+        else:
+            controller.start_local(self.part, ls, force)
+
+    @property
+    def wheels(self) -> str:
+        """The parts' wheels, e.g. ``3-7`` or ``1-4+5-8``."""
+        return "+".join(f"{p.front_wheel}-{p.rear_wheel}" for p in self.parts)
 
     @property
     def reason(self) -> str:
@@ -103,11 +153,8 @@ class RecoveryPlan:
         return self.verdict.value
 
     def describe(self) -> str:
-        tp = self.settings.target_point
-        return (
-            f"wheels {self.part.front_wheel}-{self.part.rear_wheel}, p_st = "
-            f"({tp[0]:.2f}, {tp[1]:.2f}, {tp[2]:.2f}), lift {self.clearance:.3f} m"
-        )
+        pts = "; ".join(f"({t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f})" for t in self.targets)
+        return f"wheels {self.wheels}, p_st = {pts}, lift {self.clearance:.3f} m"
 
 
 def stuck_joint(point: StuckPoint) -> int:
@@ -145,6 +192,31 @@ def _lift(robot: RobotParams, part: DeformingPart, psi0: np.ndarray, psi1: np.nd
     return float(np.min(np.array(rises[1]) - np.array(rises[0])))
 
 
+def _world_lift(
+    robot: RobotParams, base: DeformingPart, psi0: np.ndarray, psi1: np.ndarray,
+    joints: Iterable[int],
+) -> float:  # fmt: skip
+    """Smallest rise of the body above each of ``joints``' places at ``psi0``, in the
+    first part's Σ_base (fixed while the leading part is held): at ``psi1`` the lowest
+    joint or link middle within half a link of the place horizontally, minus the joint's
+    height at ``psi0``; a place no longer under the body counts one link of rise."""
+    l = robot.link_length
+    frames = []
+    for q in (psi0, psi1):
+        pose = forward_kinematics(robot, q)
+        R = pose.link_rotations[base.first_joint - 1]
+        o = pose.points[base.first_joint]
+        pts = np.vstack([pose.points, 0.5 * (pose.points[:-1] + pose.points[1:])])
+        frames.append(((pose.points - o) @ R, (pts - o) @ R))
+    rises = []
+    for j in joints:
+        p0 = frames[0][0][j]
+        body = frames[1][1]
+        near = np.hypot(body[:, 0] - p0[0], body[:, 1] - p0[1]) <= 0.5 * l
+        rises.append(float(np.min(body[near, 2]) - p0[2]) if np.any(near) else l)
+    return float(min(rises))
+
+
 def evaluate_plan(
     robot: RobotParams,
     psi: np.ndarray,
@@ -153,17 +225,30 @@ def evaluate_plan(
     points: Sequence[StuckPoint],
     min_clearance: float,
     support: SupportCheck | None = None,
-    key: tuple[int, int, float] | None = None,
+    key: PlanKey | None = None,
+    more: Sequence[tuple[DeformingPart, Point]] = (),
+    terrain: TerrainCheck | None = None,
 ) -> RecoveryPlan:
-    """Preview one candidate and judge it (``support``: also the static-stability flag).
+    """Preview one candidate and judge it (``support``: also the static-stability flag;
+    ``terrain``: also the whole-body flag; ``more``: further parts previewed together).
 
     ``key``: the candidate's name in a tried-plan list (default: its wheels and target z).
     """
-    res = preview(robot, psi, part, settings, duration=settings.T, dt=0.05, support=support)
+    res = preview(robot, psi, part, settings, duration=settings.T, dt=0.05, support=support,
+                  more=more, terrain=terrain)  # fmt: skip
     m = res.metrics()
     flags = [k for k, v in m["flags"].items() if v]
-    joints = [stuck_joint(p) for p in points if part.first_joint < stuck_joint(p) < part.last_joint]
-    lift = _lift(robot, part, res.psi[0], res.psi[-1], joints) if joints else 0.0
+    parts = res.parts
+    joints = [
+        stuck_joint(p) for p in points
+        if any(q.first_joint < stuck_joint(p) < q.last_joint for q in parts)
+    ]  # fmt: skip
+    if not joints:
+        lift = 0.0
+    elif more:
+        lift = _world_lift(robot, part, res.psi[0], res.psi[-1], joints)
+    else:
+        lift = _lift(robot, part, res.psi[0], res.psi[-1], joints)
     verdict = Verdict.OK
     if flags:
         verdict = Verdict.FLAGGED
@@ -171,9 +256,9 @@ def evaluate_plan(
         verdict = Verdict.LOW_LIFT
     if key is None:
         key = (part.front_wheel, part.rear_wheel, round(settings.target_point[2], 3))
-    return RecoveryPlan(
-        part, settings, verdict, lift, float(m["max_joint_ratio"]), tuple(flags), key
-    )
+        key += tuple(float(w) for q, _ in more for w in (q.front_wheel, q.rear_wheel))
+    return RecoveryPlan(part, settings, verdict, lift, float(m["max_joint_ratio"]),
+                        tuple(flags), key, tuple(more))  # fmt: skip
 
 
 def plan_recovery(
@@ -181,11 +266,12 @@ def plan_recovery(
     psi: np.ndarray,
     points: Sequence[StuckPoint],
     settings: PlannerSettings | None = None,
-    exclude: Iterable[tuple[int, int, float]] = (),
+    exclude: Iterable[PlanKey] = (),
     up: np.ndarray | None = None,
     support: SupportCheck | None = None,
+    terrain: TerrainCheck | None = None,
 ) -> list[RecoveryPlan]:
-    """Ranked recovery plans for ``points`` (passing plans first, best first).
+    """Ranked single-part recovery plans for ``points`` (passing plans first, best first).
 
     Args:
         up: the world's up direction in the head link's frame (from the head IMU:
@@ -194,6 +280,9 @@ def plan_recovery(
         support: the contacts and head attitude now; with ``settings.support_check``
             a plan whose preview leaves the centre of mass outside the support
             polygon is flagged (``com_outside_support``) and rejected.
+        terrain: the robot's map, head pose and located obstacles; with
+            ``settings.terrain_check`` a plan that would press the body outside the
+            arch into them is flagged (``body_into_terrain``) and rejected.
     """
     s = settings or PlannerSettings()
     if not points:
@@ -202,6 +291,8 @@ def plan_recovery(
     banned = set(exclude)
     plans: list[RecoveryPlan] = []
     tried = 0
+    chk = _support(s, support)
+    ter = terrain if s.terrain_check else None
     for span in s.spans:
         for part in _covering_parts(robot, points, span):
             for h in s.heights:
@@ -225,17 +316,123 @@ def plan_recovery(
                     else ()
                 )
                 ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
-                chk = None
-                if support is not None and s.support_check:
-                    chk = replace(support, min_margin=s.min_support_margin)
                 # keyed by the candidate's height, as ``exclude`` is (the target's z
                 # differs from it where the lift is not along Σ_base z)
-                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk, key))
+                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk,
+                                           key, terrain=ter))  # fmt: skip
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
     # fields in the step-field study: other spans tipped the robot over.)
     plans.sort(key=lambda p: not p.passed)
     return plans
+
+
+def _support(s: PlannerSettings, support: SupportCheck | None) -> SupportCheck | None:
+    if support is None or not s.support_check:
+        return None
+    return replace(support, min_margin=s.min_support_margin)
+
+
+def _splits(points: Sequence[StuckPoint], groups: int) -> list[list[list[StuckPoint]]]:
+    """Every split of ``points`` (head to tail) into ``groups`` contiguous non-empty groups."""
+    pts = sorted(points, key=lambda p: p.front_wheel)
+    if groups == 1:
+        return [[pts]]
+    out = []
+    for i in range(1, len(pts) - groups + 2):
+        for rest in _splits(pts[i:], groups - 1):
+            out.append([pts[:i], *rest])
+    return out
+
+
+def _part_choices(
+    robot: RobotParams, groups: Sequence[Sequence[StuckPoint]], spans: Sequence[int],
+    limit: int,
+) -> list[tuple[DeformingPart, ...]]:  # fmt: skip
+    """Disjoint parts, one covering each group, best centred first (at most ``limit``)."""
+    options = [
+        [p for span in sorted(set(spans) | {3}) for p in _covering_parts(robot, g, span)]
+        for g in groups
+    ]
+    out: list[tuple[tuple[float, int], tuple[DeformingPart, ...]]] = []
+
+    def walk(i: int, chosen: tuple[DeformingPart, ...]) -> None:
+        if i == len(groups):
+            score = sum(
+                abs(0.5 * (p.front_wheel + p.rear_wheel)
+                    - 0.5 * (min(q.front_wheel for q in g) + max(q.rear_wheel for q in g)))
+                for p, g in zip(chosen, groups, strict=True)
+            )  # fmt: skip
+            out.append(((score, sum(p.rear_wheel - p.front_wheel for p in chosen)), chosen))
+            return
+        for p in options[i]:
+            if chosen and p.front_wheel <= chosen[-1].rear_wheel:
+                continue
+            walk(i + 1, (*chosen, p))
+
+    walk(0, ())
+    out.sort(key=lambda x: x[0])
+    return [c for _, c in out[:limit]]
+
+
+def multi_part_plans(
+    robot: RobotParams,
+    psi: np.ndarray,
+    points: Sequence[StuckPoint],
+    settings: PlannerSettings | None = None,
+    exclude: Iterable[PlanKey] = (),
+    support: SupportCheck | None = None,
+    terrain: TerrainCheck | None = None,
+) -> list[RecoveryPlan]:
+    """Ranked plans of several disjoint parts for two or more stuck points (passing first).
+
+    The points are split head to tail into 2..len(points) groups; each group gets a part
+    covering it (any of ``spans`` and 3; the parts disjoint, best centred first). The
+    first part aims at half its shortened chord, as :func:`plan_recovery`; each part
+    behind it at its group's stuck joint as placed now (kept fixed in the world), both
+    ``h`` above along Σ_base z. All parts are previewed together with the support and
+    whole-body checks; the lift is each stuck point's in the world (:func:`_world_lift`).
+    """
+    s = settings or PlannerSettings()
+    if len(points) < 2:
+        return []
+    l = robot.link_length
+    banned = set(exclude)
+    chk = _support(s, support)
+    ter = terrain if s.terrain_check else None
+    plans: list[RecoveryPlan] = []
+    tried = 0
+    for n_groups in range(2, len(points) + 1):
+        for groups in _splits(points, n_groups):
+            for parts in _part_choices(robot, groups, s.spans, s.max_multi_candidates):
+                for h in s.heights:
+                    key = (parts[0].front_wheel, parts[0].rear_wheel, round(h, 3))
+                    key += tuple(float(w) for q in parts[1:] for w in (q.front_wheel, q.rear_wheel))
+                    if key in banned or tried >= s.max_multi_candidates:
+                        continue
+                    tried += 1
+                    first = parts[0]
+                    chord = (first.n_c - 3) * l
+                    more = []
+                    for part, g in zip(parts[1:], groups[1:], strict=True):
+                        x = _along(robot, part, psi, [stuck_joint(p) for p in g])
+                        more.append((part, (x, 0.0, float(h))))
+                    ls = replace(s.base, target_point=(0.5 * chord, 0.0, float(h)),
+                                 extra_targets=())  # fmt: skip
+                    plans.append(evaluate_plan(robot, psi, first, ls, points, s.min_clearance,
+                                               chk, key, more, ter))  # fmt: skip
+    plans.sort(key=lambda p: not p.passed)
+    return plans
+
+
+def _along(
+    robot: RobotParams, part: DeformingPart, psi: np.ndarray, joints: Sequence[int]
+) -> float:
+    """Mean distance of ``joints`` from the part's joint 2a along its Σ_base x, at ``psi``."""
+    pose = forward_kinematics(robot, psi)
+    Rb = pose.link_rotations[part.first_joint - 1] @ F_BASE
+    o = pose.points[part.first_joint]
+    return float(np.mean([(Rb.T @ (pose.points[j] - o))[0] for j in joints]))
 
 
 LOW_LIFT_FLOOR = 0.015  # [m] a low-lift fallback must raise the stuck point at least this
@@ -246,25 +443,32 @@ def choose_plan(
     psi: np.ndarray,
     points: Sequence[StuckPoint],
     settings: PlannerSettings | None = None,
-    exclude: Iterable[tuple[int, int, float]] = (),
+    exclude: Iterable[PlanKey] = (),
     up: np.ndarray | None = None,
     support: SupportCheck | None = None,
+    terrain: TerrainCheck | None = None,
 ) -> RecoveryPlan | None:
     """The automatic method's plan for ``points``: the one rule of the field supervisor
     and the console's Suggest.
 
-    :func:`plan_recovery` on all stuck points, or, when no part covers them all, on the
-    strongest alone; the first plan that passes; else (next to a part's end a stuck
-    point cannot rise much) the flag-free plan with the highest lift above
-    :data:`LOW_LIFT_FLOOR`; None when there is none. ``exclude``: keys of plans
+    :func:`plan_recovery` on all stuck points; for two or more where no single arch
+    passes, :func:`multi_part_plans` (with ``settings.multi_part``); when no part
+    covers them all, the strongest alone; the first plan that passes; else (next to a
+    part's end a stuck point cannot rise much) the flag-free plan with the highest lift
+    above :data:`LOW_LIFT_FLOOR`; None when there is none. ``exclude``: keys of plans
     already tried at this stuck state; ``psi``: the commanded shape local control
     will start from.
     """
+    s = settings or PlannerSettings()
     if not points:
         return None
-    plans = plan_recovery(robot, psi, points, settings, exclude, up, support)
-    if not plans and len(points) > 1:  # no single arch covers both: strongest first
-        plans = plan_recovery(robot, psi, points[:1], settings, exclude, up, support)
+    single = plan_recovery(robot, psi, points, s, exclude, up, support, terrain)
+    plans = list(single)
+    if len(points) > 1 and s.multi_part and not any(p.passed for p in plans):
+        plans += multi_part_plans(robot, psi, points, s, exclude, support, terrain)
+    if not single and len(points) > 1 and not any(p.passed for p in plans):
+        # no single arch covers them and no set of parts passed: the strongest alone
+        plans += plan_recovery(robot, psi, points[:1], s, exclude, up, support, terrain)
     passing = [p for p in plans if p.passed]
     if passing:
         return passing[0]

@@ -79,7 +79,8 @@ SIZE = _b(1e-3, 100.0, "m")
 DURATION = _b(1e-3, 3600.0, "s")
 SEED = _b(0, 2**63 - 1)
 WHEELS = _b(1, 40)
-TERRAIN_KINDS = ("flat", "belly-box", "step", "step-field", "valley-field", "belly-random")
+TERRAIN_KINDS = ("flat", "belly-box", "belly-boxes", "step", "step-field", "valley-field",
+                 "belly-random", "belly-double-random")  # fmt: skip
 PHASE_MODES = ("shape_shift", "local")
 METHODS = ("shape-shift", "paper", "auto")
 
@@ -236,6 +237,20 @@ BOUNDS: dict[str, Bound] = {
     "random_belly_obstacles.min_length": _b(1e-3, 10.0, "m"),
     "random_belly_obstacles.max_length": _b(1e-3, 10.0, "m"),
     "random_belly_obstacles.width": SIZE,
+    "belly_boxes.joints": _b(1, 79, max_items=20),
+    "belly_boxes.height": SIZE,
+    "belly_boxes.length": SIZE,
+    "belly_boxes.width": SIZE,
+    "belly_boxes.link_length": _b(0.005, 2.0, "m"),
+    "random_double_belly.seed": SEED,
+    "random_double_belly.link_length": _b(0.005, 2.0, "m"),
+    "random_double_belly.front_joints": _b(1, 79, max_items=2),
+    "random_double_belly.rear_joints": _b(1, 79, max_items=2),
+    "random_double_belly.min_height": _b(1e-3, 10.0, "m"),
+    "random_double_belly.max_height": _b(1e-3, 10.0, "m"),
+    "random_double_belly.min_length": _b(1e-3, 10.0, "m"),
+    "random_double_belly.max_length": _b(1e-3, 10.0, "m"),
+    "random_double_belly.width": SIZE,
     # [autonomy] (drivers.settings.AutonomySettings and its nested tables)
     "AutonomySettings.knowledge": Bound(choices=("onboard", "oracle", "blind")),
     "AutonomySettings.method": Bound(choices=METHODS),
@@ -275,6 +290,7 @@ BOUNDS: dict[str, Bound] = {
     "PlannerSettings.max_candidates": _b(1, 1000),
     "PlannerSettings.min_support_margin": _b(-1.0, 1.0, "m"),
     "PlannerSettings.end_wheel_reach": _b(0.0, 1.0, "m"),
+    "PlannerSettings.max_multi_candidates": _b(0, 1000),
     "OperatorSettings.speed": _b(1e-4, 2.0, "m/s"),
     "OperatorSettings.lookahead": _b(1e-3, 10.0, "m"),
     "OperatorSettings.clearance": _b(0.0, 1.0, "m"),

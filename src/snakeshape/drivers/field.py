@@ -45,23 +45,29 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from snakeshape.autonomy.planner import RecoveryPlan, choose_plan, paper_plan
-from snakeshape.autonomy.preview import SupportCheck
+from snakeshape.autonomy.planner import PlanKey, RecoveryPlan, choose_plan, paper_plan
+from snakeshape.autonomy.preview import SupportCheck, TerrainCheck
 from snakeshape.autonomy.righting import RightingMotion
-from snakeshape.autonomy.stability import Stability, body_roll, wheel_ground_points
-from snakeshape.autonomy.stuck import StuckDetector, StuckReport
+from snakeshape.autonomy.stability import (
+    Stability,
+    belly_ground_points,
+    body_roll,
+    wheel_ground_points,
+)
+from snakeshape.autonomy.stuck import StuckDetector, StuckPoint, StuckReport
 from snakeshape.autonomy.tipover import TipoverHistory
 from snakeshape.autonomy.travel import HeadTravel
 from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.drivers.operator import MapOperator
 from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
 from snakeshape.interface import Reading
-from snakeshape.kinematics.robot import BodyPose, RobotParams
+from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
 from snakeshape.kinematics.so3 import quat_from_matrix
 from snakeshape.knowledge.belief import Belief, KnowledgeSource
 from snakeshape.loop import HOLD, HeadCommand
@@ -158,13 +164,42 @@ def support_check(
     return SupportCheck(wheel, link, quat_from_matrix(belief.pose.rotation), reach)
 
 
+def terrain_check(
+    robot: RobotParams, belief: Belief, points: Sequence[StuckPoint], psi: np.ndarray
+) -> TerrainCheck:
+    """The map, head pose and located obstacles of this belief, for the preview's
+    whole-body check (the field supervisor's and the console's, one rule).
+
+    A located stuck point between wheels f and f+1 is an obstacle under joint 2f+1,
+    its top the lower underside of the two links meeting there. Both are placed with
+    ``psi``, the commanded shape the preview starts from, at the estimated head pose:
+    the measured shape sags between its supports, and obstacles placed by it would
+    sit centimetres off the previewed body. The map may not hold such an obstacle (the
+    robot met it under its belly, never in view of its range sensor).
+    """
+    pos, rot = belief.pose.position, belief.pose.rotation
+    body = forward_kinematics(robot, np.clip(psi, -robot.joint_limits, robot.joint_limits),
+                              pos, rot)  # fmt: skip
+    under = belly_ground_points(robot, body)  # (2n, 2, 3): front, rear per link
+    obs = []
+    for p in points:
+        j = 2 * p.front_wheel + 1
+        if not 1 <= j <= robot.n_joints:
+            continue
+        x, y = body.points[j][:2]
+        top = min(float(under[j - 1, 1, 2]), float(under[j, 0, 2]))  # links j and j+1
+        ax = body.link_rotations[j - 1][:, 0]  # link j's x: the body's heading there
+        obs.append((float(x), float(y), top, math.atan2(float(ax[1]), float(ax[0]))))
+    return TerrainCheck(belief.ground, pos, rot, tuple(obs))
+
+
 def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> Cause:
     """Why a stuck state was not recovered (paper Fig. 12 and more)."""
     if rep.multiple:
         return Cause.TWO_STUCK_POINTS
     behind = (
         prev is not None and prev.plan is not None and rep.points
-        and all(p.front_wheel >= prev.plan.part.rear_wheel for p in rep.points)
+        and all(p.front_wheel >= prev.plan.parts[-1].rear_wheel for p in rep.points)
     )  # fmt: skip
     if behind:
         return Cause.NEW_STUCK_TRAILING
@@ -213,7 +248,7 @@ class FieldSupervisor:
         self.cause: Cause | None = None
         self.events: list[Event] = []
         self.episodes: list[Episode] = []
-        self.tried: set[tuple[int, int, float]] = set()
+        self.tried: set[PlanKey] = set()
         self._blank_until = 0
         self._local_end = 0
         self._v = 0.0
@@ -478,7 +513,8 @@ class FieldSupervisor:
             if prev is not None and prev.plan is not None and s.method == "auto":
                 self.tried.add(prev.plan.key)  # it did not free the robot here
             sup = support_check(self.robot, b, reading, s)
-            plan = self.choose_plan(ctl.psi_cmd, rep, b.pose.up, sup)
+            ter = terrain_check(self.robot, b, rep.points, ctl.psi_cmd)
+            plan = self.choose_plan(ctl.psi_cmd, rep, b.pose.up, sup, ter)
             if plan is None:
                 self.events.append(Event(t, EventKind.NO_PLAN))
         self.episodes.append(Episode(rep, plan, t))
@@ -486,12 +522,10 @@ class FieldSupervisor:
         if plan is None:  # keep pushing; look again after one window
             self._blank_until = k + self._blank_window
             return
-        ctl.start_local(plan.part, replace(plan.settings, switch_back_after=None))
+        plan.start(ctl)
         self._local_end = k + self._local_steps
         self.state = State.RECOVER
-        self.events.append(
-            Event(t, EventKind.RECOVER, f"{plan.part.front_wheel}-{plan.part.rear_wheel}")
-        )
+        self.events.append(Event(t, EventKind.RECOVER, plan.wheels))
 
     def choose_plan(
         self,
@@ -499,6 +533,7 @@ class FieldSupervisor:
         report: StuckReport,
         up: np.ndarray,
         support: SupportCheck | None = None,
+        terrain: TerrainCheck | None = None,
     ) -> RecoveryPlan | None:
         """The method's plan for ``report`` (None when no plan exists)."""
         robot, s = self.robot, self.settings
@@ -506,4 +541,4 @@ class FieldSupervisor:
             return None
         if s.method == "paper":
             return paper_plan(robot, report.points[0], s.planner.base)
-        return choose_plan(robot, psi, report.points, s.planner, self.tried, up, support)
+        return choose_plan(robot, psi, report.points, s.planner, self.tried, up, support, terrain)

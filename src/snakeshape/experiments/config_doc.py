@@ -48,6 +48,8 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
         ('`[terrain]` kind = "step-field"', terrain.random_step_field),
         ('`[terrain]` kind = "valley-field"', terrain.random_valley_field),
         ('`[terrain]` kind = "belly-random"', terrain.random_belly_obstacles),
+        ('`[terrain]` kind = "belly-boxes"', terrain.belly_boxes),
+        ('`[terrain]` kind = "belly-double-random"', terrain.random_double_belly),
         ("`[start]`", sc.StartTable),
         ("`[[phases]]`", sc.Phase),
         ("`[success]`", sc.Success),

@@ -42,8 +42,10 @@ from snakeshape.sim.terrain import (
     Box,
     Terrain,
     belly_box,
+    belly_boxes,
     flat,
     random_belly_obstacles,
+    random_double_belly,
     random_step_field,
     random_valley_field,
     single_step,
@@ -169,10 +171,12 @@ GENERATORS: dict[str, Callable[..., Terrain]] = {
     "step-field": random_step_field,
     "valley-field": random_valley_field,
     "belly-random": random_belly_obstacles,
+    "belly-double-random": random_double_belly,
 }
 TERRAIN_KINDS: dict[str, Callable[..., Terrain]] = {
     "flat": flat,
     "belly-box": belly_box,
+    "belly-boxes": belly_boxes,
     "step": single_step,
     **GENERATORS,
 }

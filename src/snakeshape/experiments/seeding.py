@@ -19,7 +19,7 @@ def field_scenario(base: Scenario, seed: int) -> Scenario:
     terrain = GENERATORS[kind](**kw)
     sc = replace(base, terrain=terrain, name=f"{base.name.split('@')[0]}@{seed}",
                  terrain_params=kw)  # fmt: skip
-    if kind == "belly-random":  # the straight robot rests on its obstacles
+    if kind in ("belly-random", "belly-double-random"):  # the robot rests on its obstacles
         top = max(b.height for b in terrain.boxes) + sc.sim.link_height / 2 + 0.002
         sc = replace(sc, head_position=(sc.head_position[0], sc.head_position[1], top))
     return sc

@@ -205,7 +205,7 @@ class PeriodLog:
             r[self._sl_b] = belly
         info = cmd.local
         if info is not None:
-            r[self._sl_e] = info.error
+            r[self._sl_e] = info.error[:6]  # the first part's (several parts: docs/logs.md)
             r[i["d_c_m"]] = info.d_c
             r[i["V2"]] = info.V2
         else:

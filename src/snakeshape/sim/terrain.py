@@ -213,3 +213,63 @@ def random_belly_obstacles(
         length = float(rng.uniform(min_length, max_length))
         boxes.append(Box(-j * link_length, 0.0, length, width, h, f"obstacle{i + 1}"))
     return Terrain(tuple(boxes), f"belly-random-{seed}")
+
+
+def belly_boxes(
+    joints: tuple[int, ...] = (5, 11),
+    height: float = 0.06,
+    length: float = 0.06,
+    width: float = 0.30,
+    link_length: float = 0.0905,
+) -> Terrain:
+    """Boxes under the belly of a straight robot whose head is at x = 0 facing +x, one
+    centred under each of ``joints`` (joint k at x = -k l): the paper's Fig. 12(a) with
+    ``(5, 11)``, two stuck points under two separate parts of the body."""
+    require_positive("link_length", link_length)
+    if not joints or any(int(j) != j or j < 1 for j in joints):
+        raise SnakeshapeError(f"joints must be integers ≥ 1, got {joints!r}")
+    boxes = tuple(
+        Box(-int(j) * link_length, 0.0, length, width, height, f"obstacle{i + 1}")
+        for i, j in enumerate(sorted(joints))
+    )
+    return Terrain(boxes, "belly-boxes")
+
+
+def random_double_belly(
+    seed: int,
+    link_length: float = 0.0905,
+    front_joints: tuple[int, int] = (4, 6),
+    rear_joints: tuple[int, int] = (10, 12),
+    min_height: float = 0.045,
+    max_height: float = 0.08,
+    min_length: float = 0.05,
+    max_length: float = 0.07,
+    width: float = 0.30,
+) -> Terrain:
+    """Two stuck points at once, far apart (the paper's Fig. 12(a)), at random.
+
+    Two boxes under the belly of a straight robot (head at x = 0 facing +x, joint k at
+    x = -k l): one under a joint drawn from ``front_joints`` (inclusive), one from
+    ``rear_joints``, each with a random height and length as in
+    :func:`random_belly_obstacles`. The defaults put one box under each of the two
+    disjoint 7-joint parts of the 9-wheel robot (wheels 1-4 and 5-8), ahead of the
+    part's last two links (docs/scenarios.md explains the choice). Deterministic per
+    ``seed``.
+    """
+    require_positive("link_length", link_length)
+    for name, (lo, hi) in (("front_joints", front_joints), ("rear_joints", rear_joints)):
+        if not 1 <= lo <= hi:
+            raise SnakeshapeError(f"{name} must be (lo, hi) with 1 ≤ lo ≤ hi, got {(lo, hi)}")
+    if rear_joints[0] - front_joints[1] < 4:
+        raise SnakeshapeError(
+            f"rear_joints must start at least 4 joints behind front_joints' end, "
+            f"got {front_joints} and {rear_joints}"
+        )
+    rng = np.random.default_rng(seed)
+    joints = [int(rng.integers(lo, hi + 1)) for lo, hi in (front_joints, rear_joints)]
+    boxes = []
+    for i, j in enumerate(joints):
+        h = float(rng.uniform(min_height, max_height))
+        length = float(rng.uniform(min_length, max_length))
+        boxes.append(Box(-j * link_length, 0.0, length, width, h, f"obstacle{i + 1}"))
+    return Terrain(tuple(boxes), f"belly-double-random-{seed}")
