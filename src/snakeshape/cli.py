@@ -263,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace local body shape control by more shape shift")  # fmt: skip
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--seed", type=int, help="field scenarios: the step field's seed")
-    r.add_argument("--method", help="field scenarios: shape-shift | paper | auto")
+    r.add_argument("--method", help="field scenarios: shape-shift | paper | auto | auto-single")
     r.add_argument("--knowledge",
                    help="field scenarios: onboard (sensed map, estimated pose; default) | "
                         "oracle (exact map and pose: an upper bound) | blind")  # fmt: skip

@@ -82,7 +82,7 @@ WHEELS = _b(1, 40)
 TERRAIN_KINDS = ("flat", "belly-box", "belly-boxes", "step", "step-field", "valley-field",
                  "belly-random", "belly-double-random")  # fmt: skip
 PHASE_MODES = ("shape_shift", "local")
-METHODS = ("shape-shift", "paper", "auto")
+METHODS = ("shape-shift", "paper", "auto", "auto-single")
 
 BOUNDS: dict[str, Bound] = {
     # [sensors] (sensing.spec)

@@ -369,7 +369,8 @@ class SnakeController:
         np.minimum(new, lim, out=new)
         np.maximum(new, -lim, out=new)
         psi_dot = (new - self.psi_cmd) / dt
-        wheels = local_wheel_speeds(part, new, psi_dot, self.local.backend)
+        # the wheel rule is compiled for any parts (the several-part law runs in numpy)
+        wheels = local_wheel_speeds(part, new, psi_dot, "auto")
         self.psi_cmd = new
         self.k_local += 1
         if not (math.isfinite(float(np.add.reduce(new))) and math.isfinite(float(wheels.sum()))):

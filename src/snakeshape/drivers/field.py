@@ -46,7 +46,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -510,7 +510,7 @@ class FieldSupervisor:
                     Outcome.FAILED, classify_failure(rep, prev, Cause.RECOVERIES_EXHAUSTED)
                 )
                 return
-            if prev is not None and prev.plan is not None and s.method == "auto":
+            if prev is not None and prev.plan is not None and s.method != "paper":
                 self.tried.add(prev.plan.key)  # it did not free the robot here
             sup = support_check(self.robot, b, reading, s)
             ter = terrain_check(self.robot, b, rep.points, ctl.psi_cmd)
@@ -541,4 +541,7 @@ class FieldSupervisor:
             return None
         if s.method == "paper":
             return paper_plan(robot, report.points[0], s.planner.base)
-        return choose_plan(robot, psi, report.points, s.planner, self.tried, up, support, terrain)
+        planner = s.planner
+        if s.method == "auto-single":  # the same planner with one deforming part only
+            planner = replace(planner, multi_part=False)
+        return choose_plan(robot, psi, report.points, planner, self.tried, up, support, terrain)

@@ -15,6 +15,10 @@ from snakeshape.errors import SnakeshapeError, require_positive
 from snakeshape.knowledge.belief import KNOWLEDGE_MODES
 
 METHODS = ("shape-shift", "paper", "auto")
+"""The methods a study compares by default."""
+ALL_METHODS = (*METHODS, "auto-single")
+"""Every method: ``auto-single`` is the automatic planner with one deforming part only
+(no plans of several parts), for comparison."""
 FIELD_RIGHTING = RightingSettings(attempts=6, timeout=60.0)
 """Righting on a field: more attempts than on flat ground (lying across prisms, an
 attempt can end still rolled)."""
@@ -90,8 +94,8 @@ def check_knowledge(mode: str) -> str:
 
 
 def check_method(method: str) -> str:
-    if method not in METHODS:
-        raise SnakeshapeError(f"unknown method {method!r}; known methods: {list(METHODS)}")
+    if method not in ALL_METHODS:
+        raise SnakeshapeError(f"unknown method {method!r}; known methods: {list(ALL_METHODS)}")
     return method
 
 

@@ -13,7 +13,8 @@ from snakeshape.errors import SnakeshapeError
 
 #: Display names of the methods (as in the run reports).
 METHOD_NAMES = {"shape-shift": "(a) shape shift only", "paper": "(b) paper's fixed setting",
-                "auto": "(c) automatic planning"}  # fmt: skip
+                "auto": "(c) automatic planning",
+                "auto-single": "(d) automatic, one part only"}  # fmt: skip
 #: Columns of the tidy trial table, in order.
 TRIAL_COLUMNS = ("stage", "variant", "overrides", "method", "seed", "outcome", "cause",
                  "crossed", "time_s", "sim_seconds", "wall_seconds", "stuck_events",

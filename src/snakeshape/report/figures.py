@@ -37,15 +37,18 @@ from snakeshape.kinematics.robot import RobotParams
 from snakeshape.sim.terrain import Box, Terrain
 
 #: One colour per recovery method, shared by every run and study figure (Okabe-Ito palette).
-METHOD_COLORS: dict[str, str] = {"shape-shift": "#7f7f7f", "paper": "#0072B2", "auto": "#D55E00"}
+METHOD_COLORS: dict[str, str] = {"shape-shift": "#7f7f7f", "paper": "#0072B2", "auto": "#D55E00",
+                                  "auto-single": "#009E73"}  # fmt: skip
 #: Display names of the methods (legends, tables).
 METHOD_NAMES: dict[str, str] = {
     "shape-shift": "(a) shape shift only",
     "paper": "(b) paper's fixed setting",
     "auto": "(c) automatic planning",
+    "auto-single": "(d) automatic, one part only",
 }
 #: Short names for crowded axes (tick labels).
-METHOD_SHORT: dict[str, str] = {"shape-shift": "shape shift", "paper": "paper", "auto": "auto"}
+METHOD_SHORT: dict[str, str] = {"shape-shift": "shape shift", "paper": "paper", "auto": "auto",
+                                 "auto-single": "auto, 1 part"}  # fmt: skip
 
 #: Background of each control mode on time axes.
 PHASE_COLORS: dict[str, str] = {"shape_shift": "#f0f0f0", "local": "#d8ecff"}
