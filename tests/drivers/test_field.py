@@ -293,3 +293,24 @@ def test_operator_weave_speed_and_roll_compensation():
     plain = MapOperator(ROBOT, off).command(_pose(R=R), FlatGround())
     assert plain.roll == 0.0 and plain.v_c == off.speed
     assert OperatorSettings().roll_compensation == 0.5  # the field default
+
+
+def test_belly_double_recovers_from_two_stuck_points_at_once():
+    """Fig. 12(a): boxes under joints 5 and 11. Shape shift alone stays stuck; the
+    automatic planner frees both stuck points and the field is crossed. With 7-joint
+    parts only (no single arch covers both), it runs two parts at once, 1-4 and 5-8."""
+    from dataclasses import replace
+
+    sc = load_scenario("belly-double")
+    assert sorted(round(b.x / ROBOT.link_length) for b in sc.terrain.boxes) == [-11, -5]
+    alone = run_scenario(sc, video=False, method="shape-shift").metrics
+    assert alone.outcome == Outcome.FAILED
+    assert {(p.front_wheel, p.rear_wheel) for p in alone.episodes[0].points} == {(2, 3), (5, 6)}
+    m = run_scenario(sc, video=False, method="auto").metrics
+    assert m.outcome == Outcome.CROSSED and m.recoveries >= 1, m.failure_cause
+    assert sc.autonomy is not None
+    only3 = replace(sc.autonomy, planner=replace(sc.autonomy.planner, spans=(3,)))
+    multi = run_scenario(replace(sc, autonomy=only3), video=False, method="auto").metrics
+    recovers = [e.detail for e in multi.events if e.kind == EventKind.RECOVER]
+    assert recovers and recovers[0] == "1-4+5-8"
+    assert multi.outcome == Outcome.CROSSED, multi.failure_cause
