@@ -676,12 +676,15 @@ def test_suggest_is_the_field_supervisors_choice(robot):
     sup = FieldSupervisor(robot, FixedPose(robot), AutonomySettings(), 0.05, 1.0)
     rep = StuckReport(0.0, points, 0.0, 0.0, False)
     desk = RecoveryDesk(robot, planner=sup.settings.planner)
-    first = sup.choose_plan(psi, rep, belief.pose.up, support)
+    from snakeshape.drivers.field import terrain_check
+
+    ter = terrain_check(robot, belief, points, psi)  # the whole-body check's obstacles
+    first = sup.choose_plan(psi, rep, belief.pose.up, support, ter)
     assert first is not None
     assert desk.suggest(points, reading, belief, support, psi).key == first.key
     desk.execute(reading, belief, True, support, psi)  # executed: now tried
     sup.tried.add(first.key)
-    second = sup.choose_plan(psi, rep, belief.pose.up, support)
+    second = sup.choose_plan(psi, rep, belief.pose.up, support, ter)
     assert second is not None and second.key != first.key
     assert desk.suggest(points, reading, belief, support, psi).key == second.key
     desk.reset()
@@ -789,3 +792,34 @@ def test_the_camera_follows_the_robot_until_freed(sc, tmp_path):
     finally:
         app.close()
         s.stop()
+
+
+def test_several_parts_are_previewed_and_executed_together(robot):
+    """The desk previews two parts at once, the whole-body check against the stuck points
+    included; Execute carries both; the driver starts local control of both."""
+    from snakeshape.autonomy.stuck import StuckPoint
+    from snakeshape.kinematics.deforming import DeformingPart
+
+    reading = _reading(robot)
+    belief = FixedPose(robot).start(reading)
+    desk = RecoveryDesk(robot, front_wheel=1, rear_wheel=4)
+    desk.set_target((0.18, 0.0, 0.2))
+    rear = DeformingPart(robot, 5, 8)
+    desk.set_more(((rear, (0.09, 0.0, 0.2)),))
+    with pytest.raises(SnakeshapeError, match="disjoint"):
+        desk.set_more(((DeformingPart(robot, 3, 6), (0.0, 0.0, 0.1)),))
+    points = (StuckPoint(2, 3, (5, 6), 30.0), StuckPoint(5, 6, (11, 12), 30.0))
+    summary = desk.preview(reading, belief, None, None, points)
+    assert summary.more == ((rear, (0.09, 0.0, 0.2)),) and "1-4+5-8" in summary.describe()
+    assert summary.result.parts == (desk.part, rear)
+    assert summary.result.flags["body_into_terrain"] is False  # checked, and clear
+    assert summary.ok, summary.flags
+    exe, _ = desk.execute(reading, belief, points=points)
+    assert exe.more == summary.more
+    q: queue.Queue = queue.Queue()
+    d = ConsoleDriver(robot, 0.05, FixedPose(robot), 1.0, q, realtime=False)
+    ctl = SnakeController(robot)
+    d.start(reading, ctl)
+    d.apply(exe)
+    assert not d.errors and ctl.parts == (desk.part, rear)
+    assert d.events[-1].detail == "1-4+5-8"

@@ -44,3 +44,24 @@ def test_plot_scales_are_seconds_and_finite():
     sc = scales(y=y)
     assert sc["x"] == {"time": False} and sc["y"]["auto"] is False
     assert all(np.isfinite(sc["y"]["range"]))
+
+
+def test_further_parts_are_read_as_typed(robot):
+    from snakeshape.console.inputs import MORE_FIELD, format_more_parts, read_plan_inputs
+
+    got = read_plan_inputs(robot, "1", "4", "0.18", "0", "0.25", "5-8 @ 0.09, 0, -0.05")
+    assert got.ok and len(got.more) == 1
+    part, target = got.more[0]
+    assert (part.front_wheel, part.rear_wheel) == (5, 8) and target == (0.09, 0.0, -0.05)
+    assert format_more_parts(got.more) == "5-8 @ 0.090, 0.000, -0.050"
+    assert read_plan_inputs(robot, "1", "4", "0.18", "0", "0.25", "  ").more == ()
+    for text, words in [
+        ("5-8", "needs a target"),
+        ("5 @ 0, 0, 0", "not wheels like 5-8"),
+        ("5-8 @ 0, 0", "not three numbers"),
+        ("5-8 @ 0, abc, 0", "not a number"),
+        ("4-7 @ 0, 0, 0.1", "disjoint"),
+        ("5-9 @ 0, 0, 0.1", "rear_wheel"),
+    ]:
+        bad = read_plan_inputs(robot, "1", "4", "0.18", "0", "0.25", text)
+        assert not bad.ok and bad.more == () and words in bad.problems[MORE_FIELD], text

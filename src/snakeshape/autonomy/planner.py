@@ -406,7 +406,7 @@ def multi_part_plans(
         for groups in _splits(points, n_groups):
             for parts in _part_choices(robot, groups, s.spans, s.max_multi_candidates):
                 for h in s.heights:
-                    key = (parts[0].front_wheel, parts[0].rear_wheel, round(h, 3))
+                    key: PlanKey = (parts[0].front_wheel, parts[0].rear_wheel, round(h, 3))
                     key += tuple(float(w) for q in parts[1:] for w in (q.front_wheel, q.rear_wheel))
                     if key in banned or tried >= s.max_multi_candidates:
                         continue

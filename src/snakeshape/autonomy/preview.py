@@ -366,7 +366,10 @@ def preview(
     steps = max(1, int(round(dur / dt)))
     sets = replace(settings, switch_back_after=None)
     parts = (part, *(p for p, _ in more))
-    targets = (settings.target_point, *(tuple(float(x) for x in t) for _, t in more))
+    targets: tuple[Point, ...] = (
+        settings.target_point,
+        *((float(t[0]), float(t[1]), float(t[2])) for _, t in more),
+    )
     ctl = SnakeController.from_joint_angles(robot, q0, dt)
     if more:
         ctl.start_local_parts(parts, targets, sets, force=True)

@@ -43,7 +43,13 @@ from snakeshape.console.driver import (
     SetSpeed,
     Step,
 )
-from snakeshape.console.inputs import AXES, format_metres, read_plan_inputs
+from snakeshape.console.inputs import (
+    AXES,
+    MORE_FIELD,
+    format_metres,
+    format_more_parts,
+    read_plan_inputs,
+)
 from snakeshape.console.plots import scales
 from snakeshape.console.recovery import PagePreview, RecoveryDesk
 from snakeshape.console.scene import TwinScene, moved_body
@@ -186,6 +192,9 @@ class ConsoleApp:
                 gui.add_text(f"p_st {a} (Σ_base) [m]", format_metres(v))
                 for a, v in zip(AXES, tp, strict=True)
             )
+            # several parts at once: "5-8 @ 0.09, 0, 0.25; ..." (empty: one part)
+            self.more = gui.add_text(MORE_FIELD, format_more_parts(self.desk.more),
+                                     hint="wheels @ x, y, z; ... (empty: one part)")  # fmt: skip
             self.inputs_md = gui.add_markdown("")  # what is wrong with a field, in a sentence
             self.suggest_btn = gui.add_button("Suggest", color="violet")
             self.preview_btn = gui.add_button("Preview", color="blue")
@@ -225,7 +234,7 @@ class ConsoleApp:
         self.run_btn.on_click(self._on_run)
         self.speed.on_update(self._on_speed)
         self.operator.on_update(self._on_operator)
-        for h in (self.front, self.rear, *self.target):
+        for h in (self.front, self.rear, *self.target, self.more):
             h.on_update(self._on_input)
         self.suggest_btn.on_click(self._on_suggest)
         self.preview_btn.on_click(self._on_preview)
@@ -410,6 +419,7 @@ class ConsoleApp:
         self.rear.value = str(self.desk.part.rear_wheel)
         for h, v in zip(self.target, self.desk.target_point, strict=True):
             h.value = format_metres(v)
+        self.more.value = format_more_parts(self.desk.more)
         self._problems = {}
         self._mark_inputs()
 
@@ -428,13 +438,19 @@ class ConsoleApp:
             if event.client_id is not None:
                 self._show_inputs()  # undo the watcher's edit
             return
-        got = read_plan_inputs(self.robot, self.front.value, self.rear.value,
-                               *(h.value for h in self.target))  # fmt: skip
+        x, y, z = (h.value for h in self.target)
+        got = read_plan_inputs(self.robot, self.front.value, self.rear.value, x, y, z,
+                               self.more.value)  # fmt: skip
         self._problems = dict(got.problems)
         if got.part is not None:
             self.desk.set_part(got.part.front_wheel, got.part.rear_wheel)
         if got.target is not None:
             self.desk.set_target(got.target)
+        if MORE_FIELD not in got.problems and got.part is not None:
+            try:
+                self.desk.set_more(got.more)
+            except SnakeshapeError as exc:
+                self._problems[MORE_FIELD] = f"{MORE_FIELD}: {exc}"
         self._mark_inputs()
         self._stale_preview()
 
@@ -494,9 +510,17 @@ class ConsoleApp:
         if self._allowed(event) and not self._blocked():
             self._do_preview()
 
+    def _located(self) -> tuple[Any, ...]:
+        """The stuck points as the detector or the loads locate them now (the whole-body
+        check treats them as obstacles; Suggest plans for them)."""
+        st = self.session.status
+        reading, belief, _, _ = self._known()
+        pts = st.report.points if st is not None and st.report is not None else ()
+        return self.desk.stuck_points(pts, reading, self.rule.belly_force, belief)
+
     def _do_preview(self) -> PagePreview | None:
         try:
-            summary = self.desk.preview(*self._known())
+            summary = self.desk.preview(*self._known(), self._located())
         except SnakeshapeError as exc:
             self._say(str(exc))
             return None
@@ -518,7 +542,7 @@ class ConsoleApp:
         try:
             reading, belief, support, commanded = self._known()
             cmd, summary = self.desk.execute(reading, belief, bool(self.confirm.value), support,
-                                             commanded)  # fmt: skip
+                                             commanded, self._located())  # fmt: skip
         except SnakeshapeError as exc:
             self._say(str(exc))
             if self.desk.last is not None:
@@ -527,8 +551,10 @@ class ConsoleApp:
         self._show_preview(summary)
         self.confirm.value = False
         self.session.send(cmd)
-        p = cmd.part
-        self._say(f"executing local control of wheels {p.front_wheel}-{p.rear_wheel}")
+        wheels = "+".join(
+            f"{q.front_wheel}-{q.rear_wheel}" for q in (cmd.part, *(m for m, _ in cmd.more))
+        )
+        self._say(f"executing local control of wheels {wheels}")
 
     def _on_resume(self, event: Any) -> None:
         if self._allowed(event):

@@ -95,11 +95,13 @@ class SetAutonomous:
 
 @dataclass(frozen=True)
 class Execute:
-    """Start local body shape control of ``part`` with ``settings`` (manual mode)."""
+    """Start local body shape control of ``part`` with ``settings`` (manual mode);
+    ``more``: further parts behind it, each with its p_st in its own Σ_base, at once."""
 
     part: DeformingPart
     settings: LocalSettings
     note: str = ""
+    more: tuple[tuple[DeformingPart, tuple[float, float, float]], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -542,13 +544,18 @@ class ConsoleDriver:
                 raise SnakeshapeError("the run has not started")
             if self.supervisor is not None:
                 raise SnakeshapeError("the autonomous operator drives: switch to manual first")
-            ctl.start_local(cmd.part, replace(cmd.settings, switch_back_after=None))
+            ls = replace(cmd.settings, switch_back_after=None)
+            parts = (cmd.part, *(q for q, _ in cmd.more))
+            targets = (cmd.settings.target_point, *(tp for _, tp in cmd.more))
+            if cmd.more:
+                ctl.start_local_parts(parts, targets, ls)
+            else:
+                ctl.start_local(cmd.part, ls)
             self.recoveries += 1
-            p = cmd.part
-            self.events.append(Event(t, EventKind.RECOVER, f"{p.front_wheel}-{p.rear_wheel}"))
-            tp = cmd.settings.target_point
-            what = f"execute wheels {p.front_wheel}-{p.rear_wheel}, p_st = "
-            what += f"({tp[0]:.3f}, {tp[1]:.3f}, {tp[2]:.3f}) {cmd.note}"
+            wheels = "+".join(f"{q.front_wheel}-{q.rear_wheel}" for q in parts)
+            self.events.append(Event(t, EventKind.RECOVER, wheels))
+            pts = "; ".join(f"({tp[0]:.3f}, {tp[1]:.3f}, {tp[2]:.3f})" for tp in targets)
+            what = f"execute wheels {wheels}, p_st = {pts} {cmd.note}"
             self._note(t, what.strip())
             self.detector.reset()
             self._samples = 0

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from snakeshape.autonomy.planner import PlannerSettings, RecoveryPlan, choose_plan
+from snakeshape.autonomy.planner import PlanKey, PlannerSettings, RecoveryPlan, choose_plan
 from snakeshape.autonomy.preview import PreviewResult, SupportCheck, preview
 from snakeshape.autonomy.stuck import StuckPoint, locate_stuck_points
 from snakeshape.console.driver import Execute
@@ -39,6 +39,8 @@ from snakeshape.kinematics.robot import RobotParams, forward_kinematics
 from snakeshape.knowledge.belief import Belief
 
 GHOSTS = 4  # preview poses shown (at T/4, T/2, 3T/4, T)
+
+Point = tuple[float, float, float]
 
 #: preview flags that "confirm flagged plan" cannot override, and why
 NOT_CONFIRMABLE = {
@@ -77,6 +79,7 @@ class PagePreview:
     flags: tuple[str, ...]
     ghosts: tuple[np.ndarray, ...]  # (2n+1, 3) body points at GHOSTS instants
     seconds: float  # wall time the preview took
+    more: tuple[tuple[DeformingPart, Point], ...] = ()  # further parts, previewed together
 
     @property
     def ok(self) -> bool:
@@ -84,11 +87,16 @@ class PagePreview:
 
     def describe(self) -> str:
         m = self.result.metrics()
-        p, tp = self.part, self.settings.target_point
+        parts = (self.part, *(q for q, _ in self.more))
+        targets = (self.settings.target_point, *(t for _, t in self.more))
+        wheels = "+".join(f"{q.front_wheel}-{q.rear_wheel}" for q in parts)
+        pts = "; ".join(f"({tp[0]:.3f}, {tp[1]:.3f}, {tp[2]:.3f})" for tp in targets)
         flags = ", ".join(self.flags) if self.flags else "none"
+        where = m.get("terrain_intrusion_at") or ""
+        if "body_into_terrain" in self.flags and where:
+            flags += f" ({where} sinks {m['terrain_intrusion_m']:.3f} m)"
         return (
-            f"wheels {p.front_wheel}-{p.rear_wheel}, p_st = ({tp[0]:.3f}, {tp[1]:.3f}, "
-            f"{tp[2]:.3f}) m\n\nflags: **{flags}**\n\n"
+            f"wheels {wheels}, p_st = {pts} m\n\nflags: **{flags}**\n\n"
             f"d_c {m['d_c_initial_m']:.3f} → {m['d_c_at_T_m']:.3f} m at T; "
             f"V2 max {m['v2_max']:.3g}; joint ratio {m['max_joint_ratio']:.2f}; "
             f"middle joint rises {m['middle_height_final_m'] - m['middle_height_initial_m']:.3f} m"
@@ -117,12 +125,14 @@ class RecoveryDesk:
         self.robot = robot
         self.settings = replace(base or LocalSettings(), switch_back_after=None)
         self.part = DeformingPart(robot, front_wheel, rear_wheel)
+        #: further deforming parts behind ``part``, each with its p_st (several at once)
+        self.more: tuple[tuple[DeformingPart, Point], ...] = ()
         self.planner = planner or PlannerSettings(base=self.settings)
         self.last: PagePreview | None = None
         self.suggested: RecoveryPlan | None = None
         #: keys of the plans executed since the last reset: Suggest does not offer them
         #: again (the field supervisor's tried-plan list)
-        self.tried: set[tuple[int, int, float]] = set()
+        self.tried: set[PlanKey] = set()
         self._lock = threading.Lock()
 
     def reset(self) -> None:
@@ -144,6 +154,18 @@ class RecoveryDesk:
             if part != self.part:
                 self.part = part
                 self.settings = replace(self.settings, extra_targets=())  # they were per part
+
+    def set_more(self, more: tuple[tuple[DeformingPart, Point], ...]) -> None:
+        """Further parts behind the first, each with its p_st in its own Σ_base (checked
+        with the first: disjoint, head to tail); () for one part."""
+        from snakeshape.control.multi_part import check_parts, check_targets
+
+        more = tuple(more)
+        with self._lock:
+            if more:
+                check_parts([self.part, *(p for p, _ in more)])
+                check_targets([t for _, t in more], len(more))
+            self.more = more
 
     def set_target(self, point: tuple[float, float, float] | np.ndarray) -> None:
         """New shape target point p_st in Σ_base [m] (finite; |p| ≤ 2 m)."""
@@ -181,23 +203,32 @@ class RecoveryDesk:
         belief: Belief,
         support: SupportCheck | None = None,
         commanded: np.ndarray | None = None,
+        points: tuple[StuckPoint, ...] = (),
     ) -> PagePreview:
-        """Kinematic preview of the current plan from ``commanded`` (the controller's joint
-        command, where local control starts; None: the measured shape), ghost poses in
-        the world from the head's estimated pose (the leading part is held in local
-        control); with ``support`` (the contacts now) the static stability flag too."""
+        """Kinematic preview of the current plan (all its parts together) from
+        ``commanded`` (the controller's joint command, where local control starts;
+        None: the measured shape), ghost poses in the world from the head's estimated
+        pose (the leading part is held in local control); with ``support`` (the
+        contacts now) the static stability flag too; the whole-body flag against the
+        belief's map and the located stuck ``points`` (the field supervisor's rule,
+        :func:`~snakeshape.drivers.field.terrain_check`)."""
+        from snakeshape.drivers.field import terrain_check
+
         with self._lock:
-            part, settings = self.part, self.settings
+            part, settings, more = self.part, self.settings, self.more
         t0 = time.perf_counter()
         psi = self._shape(reading, commanded)
+        terrain = (
+            terrain_check(self.robot, belief, points, psi) if self.planner.terrain_check else None
+        )
         res = preview(self.robot, psi, part, settings, settings.T, 0.05,
-                      support=self._check(support))  # fmt: skip
+                      support=self._check(support), more=more, terrain=terrain)  # fmt: skip
         pos, R = head_pose(belief)
         n = len(res.psi) - 1
         idx = [int(round(n * (i + 1) / GHOSTS)) for i in range(GHOSTS)]
         ghosts = tuple(forward_kinematics(self.robot, res.psi[i], pos, R).points for i in idx)
         flags = tuple(k for k, v in res.flags.items() if v)
-        summary = PagePreview(part, settings, res, flags, ghosts, time.perf_counter() - t0)
+        summary = PagePreview(part, settings, res, flags, ghosts, time.perf_counter() - t0, more)
         with self._lock:
             self.last = summary
         return summary
@@ -250,7 +281,10 @@ class RecoveryDesk:
         up = belief.pose.up  # world up in the head frame, as the robot believes it
         with self._lock:
             tried = set(self.tried)
-        best = choose_plan(self.robot, psi, points, self.planner, tried, up, support)
+        from snakeshape.drivers.field import terrain_check
+
+        terrain = terrain_check(self.robot, belief, points, psi)
+        best = choose_plan(self.robot, psi, points, self.planner, tried, up, support, terrain)
         if best is None:
             where = ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in points)
             raise SnakeshapeError(
@@ -260,6 +294,7 @@ class RecoveryDesk:
             )
         with self._lock:
             self.part = best.part
+            self.more = best.more
             self.settings = replace(best.settings, switch_back_after=None)
             self.suggested = best
         return best
@@ -271,6 +306,7 @@ class RecoveryDesk:
         confirmed: bool = False,
         support: SupportCheck | None = None,
         commanded: np.ndarray | None = None,
+        points: tuple[StuckPoint, ...] = (),
     ) -> tuple[Execute, PagePreview]:
         """Preview the plan from this reading, belief and joint command; the command to
         execute exactly what was previewed, or refuse.
@@ -279,7 +315,7 @@ class RecoveryDesk:
             SnakeshapeError: the preview raised a flag and ``confirmed`` is False, or a
                 flag no confirmation overrides (:data:`NOT_CONFIRMABLE`).
         """
-        summary = self.preview(reading, belief, support, commanded)
+        summary = self.preview(reading, belief, support, commanded, points)
         fixed = [f for f in summary.flags if f in NOT_CONFIRMABLE]
         if fixed:
             why = "; ".join(f"{f} cannot be confirmed: {NOT_CONFIRMABLE[f]}" for f in fixed)
@@ -294,8 +330,13 @@ class RecoveryDesk:
         p, tp = summary.part, summary.settings.target_point
         with self._lock:
             sug = self.suggested
-            if sug is not None and sug.part == p and sug.settings.target_point == tp:
+            if (sug is not None and sug.part == p and sug.settings.target_point == tp
+                    and sug.more == summary.more):  # fmt: skip
                 self.tried.add(sug.key)  # the suggestion, as the planner names it
             else:  # a plan of the operator's own
-                self.tried.add((p.front_wheel, p.rear_wheel, round(tp[2], 3)))
-        return Execute(summary.part, summary.settings, note), summary
+                key: tuple[float, ...] = (p.front_wheel, p.rear_wheel, round(tp[2], 3))
+                key += tuple(
+                    float(w) for q, _ in summary.more for w in (q.front_wheel, q.rear_wheel)
+                )
+                self.tried.add(key)
+        return Execute(summary.part, summary.settings, note, summary.more), summary

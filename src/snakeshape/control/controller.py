@@ -327,7 +327,7 @@ class SnakeController:
         o = _kernels.local_rollout(
             self.psi_cmd, part.joint_slice.start, part.n_c, *self.local.kernel_inputs,
             self.k_local, dt, self.local.settings.safety_band,
-            robot.joint_speed_limit * dt, robot.joint_limits, self._trail.start,
+            robot.joint_speed_limit * dt, robot.joint_limits, part.last_joint,
             np.ascontiguousarray(trail), part.middle_index,
         )  # fmt: skip
         if not o.finite:
