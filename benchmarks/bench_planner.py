@@ -1,4 +1,5 @@
-"""Recovery planning time per stuck event, beside one bare preview's kernel time.
+"""Recovery planning time per stuck event, beside one bare preview's kernel time; then
+the same with the whole-body check, and one preview of two parts at once.
 
 Replays the stuck states recorded by ``record_stuck_states.py``
 (``benchmarks/data/stuck_states.json``: what the field supervisor gave the planner on
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +99,40 @@ def main() -> None:
               f"   (bound {bound * 1e3:6.1f} ms, ×{t / max(bound, 1e-9):.2f})")  # fmt: skip
     print(f"{np.median(per_event) * 1e3:.0f} ms per event (median; max "
           f"{np.max(per_event) * 1e3:.0f} ms)")  # fmt: skip
+    # the supervisor's whole-body check: the located stuck points as obstacles under the
+    # commanded shape, a level head (the recorded states hold no map or head pose)
+    with_terrain = []
+    for s in states:
+        chk = _obstacles_only(robot, s["psi"], s["points"])
+        args = (robot, s["psi"], s["points"], pl, s["tried"], s["up"], s["support"], chk)
+        with_terrain.append(median_seconds(lambda args=args: choose_plan(*args)))
+    print(f"{np.median(with_terrain) * 1e3:.0f} ms per event with the whole-body check "
+          f"(median; max {np.max(with_terrain) * 1e3:.0f} ms)")  # fmt: skip
+    # several parts at once: the law runs in numpy (one candidate of two parts)
+    p1, p2 = DeformingPart(robot, 1, 4), DeformingPart(robot, 5, 8)
+    straight = np.zeros(robot.n_joints)
+    two = (StuckPoint(2, 3, (5, 6), 30.0), StuckPoint(5, 6, (11, 12), 30.0))
+    chk = _obstacles_only(robot, straight, two)
+
+    def multi_preview():
+        preview(robot, straight, p1, replace(ls, target_point=(0.18, 0.0, 0.25)), ls.T, 0.05,
+                more=[(p2, (0.09, 0.0, 0.25))], terrain=chk)  # fmt: skip
+
+    t_multi = median_seconds(multi_preview, 7)
+    print(f"one preview of two parts at once (wheels 1-4 and 5-8): {t_multi * 1e3:.1f} ms, "
+          f"×{t_multi / t_prev:.1f} one part's")  # fmt: skip
+
+
+def _obstacles_only(robot, psi, points):  # type: ignore[no-untyped-def]
+    """A whole-body check holding only the stuck points as obstacles (level head)."""
+    from types import SimpleNamespace
+
+    from snakeshape.drivers.field import terrain_check
+    from snakeshape.kinematics.robot import forward_kinematics
+
+    pose = SimpleNamespace(position=np.zeros(3), rotation=np.eye(3))
+    belief = SimpleNamespace(pose=pose, ground=None, body=forward_kinematics(robot, psi))
+    return terrain_check(robot, belief, points, psi)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":

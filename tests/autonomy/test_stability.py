@@ -198,3 +198,25 @@ def test_quaternion_matches_rotation():
 def test_bad_input_raises(call):
     with pytest.raises(SnakeshapeError):
         call()
+
+
+def test_batched_ground_points_equal_the_per_shape_ones(robot):
+    from snakeshape.autonomy.stability import (
+        belly_ground_points,
+        ground_points_batch,
+        wheel_ground_points,
+    )
+    from snakeshape.kinematics.robot import forward_kinematics
+    from snakeshape.kinematics.so3 import exp_so3
+
+    rng = np.random.default_rng(8)
+    psi = rng.uniform(-1.2, 1.2, (5, robot.n_joints))
+    R = exp_so3(np.array([0.3, -0.5, 1.1]))
+    head = np.array([0.4, -0.2, 0.15])
+    got = ground_points_batch(robot, psi, head, R)
+    for q, row in zip(psi, got, strict=True):
+        pose = forward_kinematics(robot, q, head, R)
+        w = wheel_ground_points(robot, pose).reshape(-1, 3)
+        b = belly_ground_points(robot, pose)
+        links = np.stack([b[:, 0], 0.5 * (b[:, 0] + b[:, 1]), b[:, 1]], axis=1).reshape(-1, 3)
+        np.testing.assert_allclose(row, np.concatenate([w, links]), atol=1e-12)

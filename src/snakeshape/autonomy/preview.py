@@ -41,7 +41,7 @@ from snakeshape.control.controller import SnakeController
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.errors import require_positive
 from snakeshape.kinematics.deforming import DeformingPart
-from snakeshape.kinematics.robot import RobotParams, check_joint_vector, forward_kinematics
+from snakeshape.kinematics.robot import RobotParams, check_joint_vector
 from snakeshape.mapping.heightmap import HeightMap
 
 Point = tuple[float, float, float]
@@ -178,55 +178,44 @@ def terrain_intrusion(
     obstacle's depth is reported plus ``tolerance - obstacle_tolerance``, so that the
     one number compares with ``tolerance``.
     """
-    from snakeshape.autonomy.stability import belly_ground_points, wheel_ground_points
+    from snakeshape.autonomy.stability import ground_points_batch
 
     wmask, lmask = checked_points(robot, parts)
     obs = np.asarray(check.obstacles, dtype=float).reshape(-1, 4)
-    R = np.asarray(check.head_rotation, dtype=float)
     names = [f"wheel {j}" for j in range(robot.n_wheels + 1) for _ in range(2)]
     names += [f"link {i + 1}" for i in range(2 * robot.n_wheels) for _ in range(3)]
     keep = np.concatenate([np.repeat(wmask, 2), np.repeat(lmask, 3)])
-
-    def depths(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Each checked point's depth under the map's ground and under known obstacles."""
-        pose = forward_kinematics(robot, q, check.head_position, R)
-        w = wheel_ground_points(robot, pose).reshape(-1, 3)
-        b = belly_ground_points(robot, pose)  # (2n, 2, 3): each link's front and rear
-        mid = 0.5 * (b[:, 0] + b[:, 1])
-        # wheels (pairs, head first), then each link's front, middle and rear
-        pts = np.concatenate([w, np.stack([b[:, 0], mid, b[:, 1]], axis=1).reshape(-1, 3)])
-        h = np.full(pts.shape[0], np.nan)
-        if check.ground is not None:
-            h = np.asarray(check.ground.heights(pts[:, 0], pts[:, 1]), dtype=float)
-        top = np.full(pts.shape[0], -np.inf)
-        if len(obs):
-            dx = pts[:, None, 0] - obs[None, :, 0]
-            dy = pts[:, None, 1] - obs[None, :, 1]
-            c, s_ = np.cos(obs[:, 3]), np.sin(obs[:, 3])
-            along, across = dx * c + dy * s_, -dx * s_ + dy * c
-            near = (np.abs(along) <= check.obstacle_half_length) & (
-                np.abs(across) <= check.obstacle_half_width
-            )
-            top = np.max(np.where(near, obs[None, :, 2], -np.inf), axis=1)
-        with np.errstate(invalid="ignore"):
-            dm = h - pts[:, 2]
-        dm = np.where(np.isfinite(dm) & keep, dm, -np.inf)
-        do = np.where(np.isfinite(top) & keep, top - pts[:, 2], -np.inf)
-        return dm, do
-
     ks = _samples(len(psi), check.every, dt)
-    m0, o0 = (np.maximum(d, 0.0) for d in depths(psi[ks[0]]))
+    pts = ground_points_batch(robot, psi[ks], check.head_position, check.head_rotation)
+    S, m = pts.shape[:2]
+    flat = pts.reshape(-1, 3)
+    h = np.full(flat.shape[0], np.nan)
+    if check.ground is not None:
+        h = np.asarray(check.ground.heights(flat[:, 0], flat[:, 1]), dtype=float)
+    top = np.full(flat.shape[0], -np.inf)
+    if len(obs):
+        dx = flat[:, None, 0] - obs[None, :, 0]
+        dy = flat[:, None, 1] - obs[None, :, 1]
+        c, s_ = np.cos(obs[:, 3]), np.sin(obs[:, 3])
+        along, across = dx * c + dy * s_, -dx * s_ + dy * c
+        near = (np.abs(along) <= check.obstacle_half_length) & (
+            np.abs(across) <= check.obstacle_half_width
+        )
+        top = np.max(np.where(near, obs[None, :, 2], -np.inf), axis=1)
+    with np.errstate(invalid="ignore"):
+        dm = (h - flat[:, 2]).reshape(S, m)
+    do = (top - flat[:, 2]).reshape(S, m)
+    dm = np.where(np.isfinite(dm) & keep, dm, -np.inf)
+    do = np.where(np.isfinite(do) & keep, do, -np.inf)
     # the intrusion is reported against the map's tolerance: an obstacle's depth counts
     # with the difference of the two tolerances added
     shift = check.tolerance - check.obstacle_tolerance
-    worst, where = -math.inf, ""
-    for k in ks[1:]:
-        dm, do = depths(psi[k])
-        extra = np.maximum(dm - m0, do - o0 + shift)
-        i = int(np.argmax(extra))
-        if extra[i] > worst:
-            worst, where = float(extra[i]), names[i]
-    return (worst if math.isfinite(worst) else 0.0), where
+    m0, o0 = np.maximum(dm[0], 0.0), np.maximum(do[0], 0.0)
+    extra = np.maximum(dm[1:] - m0, do[1:] - o0 + shift)
+    if extra.size == 0 or not np.any(np.isfinite(extra)):
+        return 0.0, ""
+    i = int(np.argmax(extra))
+    return float(extra.flat[i]), names[i % m]
 
 
 @dataclass(frozen=True)

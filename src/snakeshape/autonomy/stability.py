@@ -396,3 +396,63 @@ def static_stability(
     com = centre_of_mass(robot, pose, geom)
     pts, labels = contact_set(robot, pose, wheel_contact, link_contact, geom, up)
     return support_stability(com, pts, labels, up)
+
+
+def ground_points_batch(
+    robot: RobotParams,
+    psi: np.ndarray,
+    head_position: ArrayLike,
+    head_rotation: ArrayLike,
+    geom: BodyGeometry | None = None,
+) -> np.ndarray:
+    """The lowest points of the body for many shapes at one head pose, world z up.
+
+    ``psi``: (S, 2n-1). Returns (S, 2(n+1) + 6n, 3): each wheel pair's lowest points
+    (left, right; pair 0 = head dummy) as :func:`wheel_ground_points`, then each link's
+    underside front, middle and rear as :func:`belly_ground_points` (tested equal to
+    them on :func:`~snakeshape.kinematics.robot.forward_kinematics`), computed for all
+    shapes at once (the preview's whole-body check runs this on every sampled shape).
+    """
+    g = geom or BodyGeometry()
+    q = np.asarray(psi, dtype=float)
+    S, n_l, l = q.shape[0], robot.n_links, robot.link_length
+    R = np.broadcast_to(np.asarray(head_rotation, dtype=float), (S, 3, 3)).copy()
+    P = np.broadcast_to(np.asarray(head_position, dtype=float), (S, 3)).copy()
+    points = np.empty((S, n_l + 1, 3))
+    rots = np.empty((S, n_l, 3, 3))
+    points[:, 0] = P
+    for k in range(1, n_l + 1):
+        rots[:, k - 1] = R
+        P = P - l * R[:, :, 0]
+        points[:, k] = P
+        if k < n_l:
+            c, s = np.cos(q[:, k - 1])[:, None], np.sin(q[:, k - 1])[:, None]
+            x = R[:, :, 0].copy()
+            if k % 2 == 1:  # yaw: R Rz(ψ)
+                y = R[:, :, 1].copy()
+                R[:, :, 0] = c * x + s * y
+                R[:, :, 1] = -s * x + c * y
+            else:  # pitch: R Ry(ψ)
+                z = R[:, :, 2].copy()
+                R[:, :, 0] = c * x - s * z
+                R[:, :, 2] = s * x + c * z
+    # wheels: pair 0 at the head point on link 1's axle, pair j at joint 2j on link 2j's
+    idx = 2 * np.arange(1, robot.n_wheels + 1)
+    centres = np.concatenate([points[:, :1], points[:, idx]], axis=1)  # (S, n+1, 3)
+    axles = np.concatenate([rots[:, :1, :, 1], rots[:, idx - 1][..., 1]], axis=1)
+    lw = robot.wheel_offset
+    d = -_UP + axles[..., 2:3] * axles  # down, in each wheel's plane
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    d = np.where(norm > 1e-9, d / np.maximum(norm, 1e-9), 0.0)
+    rw = robot.wheel_radius * d
+    wheels = np.stack([centres + lw * axles + rw, centres - lw * axles + rw], axis=2)
+    # links: the underside's support point toward gravity, at the front, middle and rear
+    mids = 0.5 * (points[:, :-1] + points[:, 1:])
+    down_local = -rots[:, :, 2, :]  # -(R^T e_z): gravity in each link's frame
+    half = np.array([g.link_width / 2, g.link_height / 2])
+    yz = half * np.clip(down_local[..., 1:] / 0.05, -1.0, 1.0)
+    off = rots[..., 1] * yz[..., :1] + rots[..., 2] * yz[..., 1:]
+    hx = g.link_fill * l / 2
+    ax = hx * rots[..., 0]
+    links = np.stack([mids + off + ax, mids + off, mids + off - ax], axis=2)
+    return np.concatenate([wheels.reshape(S, -1, 3), links.reshape(S, -1, 3)], axis=1)

@@ -353,6 +353,8 @@ class FieldSupervisor:
             if k < self._local_end:
                 return HOLD
             controller.resume_shape_shift()
+            if self.settings.hold_position_in_local:
+                self._suspend_odometry(False)
             self.detector.reset()
             self.events.append(Event(t, EventKind.RESUME))
             self.state = State.DRIVE
@@ -523,6 +525,8 @@ class FieldSupervisor:
             self._blank_until = k + self._blank_window
             return
         plan.start(ctl)
+        if s.hold_position_in_local:  # the head is held: odometry would invent travel
+            self._suspend_odometry(True)
         self._local_end = k + self._local_steps
         self.state = State.RECOVER
         self.events.append(Event(t, EventKind.RECOVER, plan.wheels))

@@ -49,6 +49,10 @@ class AutonomySettings:
             stops where it believes the goal is stops short) [-].
         calibration_time: the robot stands still this long at the start, so the pose
             estimator learns the gyro's bias (a gyro is calibrated at rest) [s]; 0: none.
+        hold_position_in_local: local body shape control holds the leading part (the
+            head stays by the controller's design), so the pose estimate's position is
+            held while it runs; wheel odometry would count the trailing part's rolling
+            and the spinning of wheels on a high-centred body as travel.
     """
 
     method: str = "auto"
@@ -66,6 +70,7 @@ class AutonomySettings:
     belly_contact_force: float = 0.5
     calibration_time: float = 2.0
     goal_allowance: float = 0.1
+    hold_position_in_local: bool = True
     rule: StuckRule = field(default_factory=StuckRule)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     operator: OperatorSettings = field(default_factory=OperatorSettings)
