@@ -306,8 +306,13 @@ def test_belly_double_recovers_from_two_stuck_points_at_once():
     alone = run_scenario(sc, video=False, method="shape-shift").metrics
     assert alone.outcome == Outcome.FAILED
     assert {(p.front_wheel, p.rear_wheel) for p in alone.episodes[0].points} == {(2, 3), (5, 6)}
-    m = run_scenario(sc, video=False, method="auto").metrics
+    res = run_scenario(sc, video=False, method="auto")
+    m = res.metrics
     assert m.outcome == Outcome.CROSSED and m.recoveries >= 1, m.failure_cause
+    # the head is held in local control: the pose estimate's position is held too
+    local = np.asarray(res.log.modes) == 1  # MODE_NAME: 1 is local
+    est_x = np.asarray(res.log.column("est_x"))[local]
+    assert local.any() and float(np.ptp(est_x)) < 1e-9
     assert sc.autonomy is not None
     only3 = replace(sc.autonomy, planner=replace(sc.autonomy.planner, spans=(3,)))
     multi = run_scenario(replace(sc, autonomy=only3), video=False, method="auto").metrics
