@@ -171,18 +171,31 @@ def test_limits_hold_for_random_starts_and_targets():
             assert np.all(np.abs(c.joint_targets) <= ROBOT.joint_limits + 1e-12)
 
 
-def test_rollout_with_several_parts_equals_stepping():
+@pytest.mark.parametrize("a2", [0.0, 0.3])
+def test_rollout_with_several_parts_equals_stepping(a2):
+    # compiled (numba installed) or stepped, the rollout is what stepping commands
+    rng = np.random.default_rng(3)
+    psi0 = rng.uniform(-0.3, 0.3, ROBOT.n_joints)
     targets = [(0.18, 0.0, 0.15), (0.0, 0.0, 0.15)]
-    a = SnakeController(ROBOT)
-    b = SnakeController(ROBOT)
-    s = LocalSettings(switch_back_after=None)
+    s = LocalSettings(switch_back_after=None, weights=EvaluationWeights(a2=a2, psi_th=0.2))
+    a = SnakeController.from_joint_angles(ROBOT, psi0)
+    b = SnakeController.from_joint_angles(ROBOT, psi0)
     a.start_local_parts([P1, P2], targets, s)
     b.start_local_parts([P1, P2], targets, s)
-    ro = a.rollout_local(50)
-    for k in range(50):
-        b.step(b.psi_cmd)
-        np.testing.assert_array_equal(ro.psi[k + 1], b.psi_cmd)
-    assert ro.error.shape == (50, 12) and ro.u.shape == (50, P1.n_c + P2.n_c)
+    # with a2 > 0 the V2 gradient drives joints to the speed limit, where the largest joint
+    # is picked and round-off decides between equals: compare the first periods only
+    n = 50 if a2 == 0.0 else 10
+    ro = a.rollout_local(n)
+    for k in range(n):
+        info = b.step(b.psi_cmd).local
+        assert info is not None
+        np.testing.assert_allclose(ro.psi[k + 1], b.psi_cmd, atol=1e-10)
+        np.testing.assert_allclose(ro.error[k], info.error, atol=1e-10)
+        np.testing.assert_allclose(ro.u[k], info.u, atol=1e-9)
+        assert ro.d_c[k] == pytest.approx(info.d_c, abs=1e-10)
+        assert ro.V2[k] == pytest.approx(info.V2, rel=1e-9)
+    assert ro.error.shape == (n, 12) and ro.u.shape == (n, P1.n_c + P2.n_c)
+    assert a.k_local == b.k_local == n
 
 
 def test_bad_parts_and_targets_are_refused():

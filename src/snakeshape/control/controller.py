@@ -286,6 +286,8 @@ class SnakeController:
             raise SnakeshapeError("rollout_local: the switch back falls inside the rollout")
         if self.local.backend == "numba" and isinstance(self.local, LocalController):
             return self._rollout_compiled(steps)
+        if isinstance(self.local, MultiLocalController) and self.local.compiled:
+            return self._rollout_compiled_multi(steps)
         return self._rollout_stepped(steps)
 
     def _rollout_stepped(self, steps: int) -> LocalRollout:
@@ -329,6 +331,44 @@ class SnakeController:
             self.k_local, dt, self.local.settings.safety_band,
             robot.joint_speed_limit * dt, robot.joint_limits, part.last_joint,
             np.ascontiguousarray(trail), part.middle_index,
+        )  # fmt: skip
+        if not o.finite:
+            raise SnakeshapeError("local control produced a non-finite joint speed")
+        self.psi_cmd = o.psi[-1].copy()
+        self.k_local += steps
+        self.rate_limited_count += int(o.limited)
+        return LocalRollout(o.psi, o.error, o.d_c, o.V, o.V2, o.sigma_min, o.u,
+                            o.speed_scale, o.middle_height)  # fmt: skip
+
+    def _trail_rows(self, steps: int) -> np.ndarray:
+        """The following joints' targets for the next ``steps`` periods, (steps, m)."""
+        assert self._frozen_track is not None and self.local is not None
+        l, T, dt = self.robot.link_length, self.local.settings.T, self.dt
+        t1 = (self.k_local + 1 + np.arange(steps)) * dt  # each period's end, from counts
+        sigma = l * np.minimum(2.0 * t1 / T, 2.0)
+        m = self._trail_edges.size // 2
+        shift = self._trail_shift if self._trail_shift.size else np.ones(2 * m)
+        fy, fp = self._frozen_track.cumulative(
+            (self._trail_edges[None, :] + sigma[:, None] * shift[None, :]).ravel()
+        )
+        fy, fp = fy.reshape(steps, 2 * m), fp.reshape(steps, 2 * m)
+        return np.where(self._trail_yaw, fy[:, :m] - fy[:, m:], fp[:, :m] - fp[:, m:])
+
+    def _rollout_compiled_multi(self, steps: int) -> LocalRollout:
+        from snakeshape.control import kernels as _kernels
+
+        assert isinstance(self.local, MultiLocalController)
+        loc, robot, dt = self.local, self.robot, self.dt
+        lay = loc.layout
+        trail = self._trail_rows(steps)
+        follow = np.arange(robot.n_joints)[self._trail]
+        o = _kernels.multi_rollout(
+            self.psi_cmd, lay.start, lay.stop,
+            np.array([p.first_joint - 1 for p in loc.parts], dtype=np.int64),
+            np.array([p.n_c for p in loc.parts], dtype=np.int64),
+            np.array(lay.middles, dtype=np.int64), *loc.kernel_inputs, self.k_local, dt,
+            loc.settings.safety_band, robot.joint_speed_limit * dt, robot.joint_limits,
+            follow.astype(np.int64), np.ascontiguousarray(trail),
         )  # fmt: skip
         if not o.finite:
             raise SnakeshapeError("local control produced a non-finite joint speed")

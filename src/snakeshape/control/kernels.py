@@ -605,6 +605,142 @@ def local_rollout(psi_cmd, lo, n_c, params, trajectory, targets, k0, dt, band, r
 
 
 @njit(cache=True)
+def multi_rollout(psi_cmd, c0, c1, los, ncs, middles, params, trajectories, world, k0, dt,
+                  band, rate, lim, follow, trail):  # fmt: skip
+    """``trail.shape[0]`` periods of local control of several parts against ideal servos:
+    ``MultiLocalController.step`` and ``SnakeController._local_step`` compiled, the same
+    operations in the same order (tested equal to them).
+
+    ``c0:c1``: the chain from the first part's joint 2a_1 to the last part's 2b_m;
+    ``los``, ``ncs``: each part's first joint (full vector, 0-based) and size;
+    ``middles``: each middle joint's chain index; ``trajectories``: one record per
+    part; ``world``: (m, 3) world-fixed targets in the first part's Σ_base;
+    ``follow``: the following joints, set to ``trail[i]`` each period.
+    """
+    prm = params[0]
+    N = trail.shape[0]
+    nj = psi_cmd.size
+    m = los.size
+    nd = 0
+    for j in range(m):
+        nd += ncs[j]
+    psi = np.empty((N + 1, nj))
+    err = np.empty((N, 6 * m))
+    d_c = np.empty(N)
+    V = np.empty(N)
+    V2s = np.empty(N)
+    smin = np.empty(N)
+    u_all = np.empty((N, nd))
+    scale = np.empty(N)
+    height = np.empty(N + 1)
+    cur = psi_cmd.copy()
+    psi[0] = cur
+    new = np.empty(nj)
+    limited = 0
+    no_targets = np.zeros(0, TARGETS_DTYPE)
+    K = prm.K.copy()
+    for i in range(N):
+        t = (k0 + i) * dt
+        ch = chain(cur[c0:c1].copy(), prm.link_length)
+        r, axes = ch.r, ch.axes
+        # V3 over all parts on the chain, its gradient for every chain joint
+        g3 = np.zeros(c1 - c0)
+        V3 = 0.0
+        dmax = 0.0
+        for j in range(m):
+            mj = middles[j]
+            e0 = r[mj, 0] - world[j, 0]
+            e1 = r[mj, 1] - world[j, 1]
+            e2 = r[mj, 2] - world[j, 2]
+            dd = e0 * e0 + e1 * e1 + e2 * e2
+            V3 += dd
+            dmax = max(dmax, math.sqrt(dd))
+            for k in range(mj):
+                x0, x1, x2 = _cross(axes[k, 0], axes[k, 1], axes[k, 2], r[mj, 0] - r[k, 0],
+                                    r[mj, 1] - r[k, 1], r[mj, 2] - r[k, 2])  # fmt: skip
+                g3[k] += 2.0 * (x0 * e0 + x1 * e1 + x2 * e2)
+        # V1 over all deforming joints (1/N)
+        V1 = 0.0
+        u_ctrl = np.empty(nd)
+        u_evl = np.empty(nd)
+        V2 = 0.0
+        sm = math.inf
+        i0 = 0
+        h0 = 0.0
+        for j in range(m):
+            lo, nc = los[j], ncs[j]
+            q = cur[lo : lo + nc].copy()
+            pc = chain(q, prm.link_length)
+            if j == 0:
+                h0 = pc.r[(nc - 1) // 2, 2] - pc.r[0, 2]
+            J = jacobian(pc)
+            pe = pose_error(pc, target_at(trajectories[j : j + 1], t), K)
+            for a in range(6):
+                err[i, 6 * j + a] = pe.e[a]
+            pv = damped_pinv(J, prm.sigma_eps, prm.damping_max)
+            V2 += pv.V2
+            sm = min(sm, pv.sigma_min)
+            eta = np.empty(nc)
+            for k in range(nc):
+                ex = abs(q[k]) - prm.psi_th
+                g1 = 0.0
+                if ex > 0.0:
+                    V1 += ex**3
+                    g1 = 3.0 / nd * ex * ex * (1.0 if q[k] > 0 else -1.0)
+                eta[k] = prm.a1 * g1 + prm.a3 * g3[lo - c0 + k]
+            if prm.a2 != 0.0:
+                ev = evaluation(q, pc, J, pv, params, no_targets)
+                for k in range(nc):
+                    eta[k] += prm.a2 * ev.grad_V2[k]
+            law = control_law(pv.G, J, pe.nu, eta, prm.k_v, math.inf)
+            for k in range(nc):
+                u_ctrl[i0 + k] = law.u_ctrl[k]
+                u_evl[i0 + k] = law.u_evl[k]
+            i0 += nc
+        V1 /= nd
+        u = u_ctrl + u_evl
+        peak = 0.0
+        for k in range(nd):
+            peak = max(peak, abs(u[k]))
+        if not math.isfinite(peak):
+            return Rollout(psi, err, d_c, V, V2s, smin, u_all, scale, height, limited, False)
+        sc = 1.0
+        if peak > prm.speed_limit:
+            sc = prm.speed_limit / peak
+            u = u * sc
+        height[i] = h0
+        d_c[i], V2s[i], smin[i], scale[i] = dmax, V2, sm, sc
+        V[i] = prm.a1 * V1 + prm.a3 * V3 + (prm.a2 * V2 if prm.a2 != 0.0 else 0.0)
+        u_all[i] = u
+        for j in range(nj):
+            new[j] = cur[j]
+        i0 = 0
+        for j in range(m):
+            lo, nc = los[j], ncs[j]
+            for k in range(nc):
+                d = cur[lo + k] + dt * u[i0 + k]
+                d = min(d, cur[lo + k] + band)
+                new[lo + k] = max(d, cur[lo + k] - band)
+            i0 += nc
+        for j in range(follow.size):
+            new[follow[j]] = trail[i, j]
+        pk = 0.0
+        for j in range(nj):
+            pk = max(pk, abs(new[j] - cur[j]))
+        if pk > rate:
+            limited += 1
+            for j in range(nj):
+                st = min(new[j] - cur[j], rate)
+                new[j] = cur[j] + max(st, -rate)
+        for j in range(nj):
+            cur[j] = max(min(new[j], lim[j]), -lim[j])
+        psi[i + 1] = cur
+    pc = chain(cur[los[0] : los[0] + ncs[0]].copy(), prm.link_length)
+    height[N] = pc.r[(ncs[0] - 1) // 2, 2] - pc.r[0, 2]
+    return Rollout(psi, err, d_c, V, V2s, smin, u_all, scale, height, limited, True)
+
+
+@njit(cache=True)
 def wheel_speeds(q, dq, first_wheel, n_wheels, link_length, wheel_offset, wheel_radius):
     """General wheel rule (:func:`snakeshape.control.wheels.local_wheel_speeds`), compiled.
 

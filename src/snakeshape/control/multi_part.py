@@ -28,6 +28,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
+from snakeshape.control import kernels as _kernels
 from snakeshape.control.evaluation import EvaluationWeights, trace_terms, v1_and_grad
 from snakeshape.control.local_control import LocalSettings, LocalStep, damped_pinv, pose_error
 from snakeshape.control.trajectory import TargetTrajectory
@@ -204,6 +205,17 @@ class MultiLocalController:
         self._K = settings.K
         self._speed_limit = self.part.robot.joint_speed_limit
         self.n_deforming = int(self.layout.deforming.size)
+        #: the compiled rollout's inputs (params, trajectories, world targets), when numba is
+        #: installed (``SnakeController.rollout_local`` then runs in one kernel call)
+        self.compiled = _kernels.AVAILABLE
+        if self.compiled:
+            w = settings.weights
+            params = _kernels.make_params(
+                self.part.robot.link_length, self._K, settings.k_v, w.a1, w.a2, w.a3,
+                w.psi_th, settings.sigma_eps, settings.damping_max, self._speed_limit,
+            )  # fmt: skip
+            trs = np.concatenate([_kernels.make_trajectory(tr) for tr in self.trajectories])
+            self.kernel_inputs = (params, trs, np.ascontiguousarray(self.world_targets))
 
     def step(self, psi: ArrayLike, t: float) -> LocalStep:
         """Joint speeds of all deforming joints (head to tail) at the full joint vector
