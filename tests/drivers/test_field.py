@@ -319,3 +319,15 @@ def test_belly_double_recovers_from_two_stuck_points_at_once():
     recovers = [e.detail for e in multi.events if e.kind == EventKind.RECOVER]
     assert recovers and recovers[0] == "1-4+5-8"
     assert multi.outcome == Outcome.CROSSED, multi.failure_cause
+
+
+def test_two_stuck_points_no_single_part_covers_are_freed_at_once():
+    """belly-double-long: a 12-wheel robot on boxes under joints 7 and 17, farther apart
+    than any part of the planner's spans covers; the automatic planner runs two parts at
+    once and the field is crossed."""
+    sc = load_scenario("belly-double-long")
+    assert sc.robot.n_wheels == 12
+    m = run_scenario(sc, video=False, method="auto").metrics
+    recovers = [e.detail for e in m.events if e.kind == EventKind.RECOVER]
+    assert recovers and "+" in recovers[0], recovers
+    assert m.outcome == Outcome.CROSSED, m.failure_cause
