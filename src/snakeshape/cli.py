@@ -70,23 +70,26 @@ def _cmd_preview(args: argparse.Namespace) -> int:
     check_out(args.out)
     spec = load_preview_spec(args.spec)
     out = prepare_out(args.out)
-    res = preview(
-        spec.robot, spec.initial_joint_angles, spec.part, spec.settings, spec.duration, spec.period
-    )
+    res = preview(spec.robot, spec.initial_joint_angles, spec.part, spec.settings,
+                  spec.duration, spec.period, more=spec.more)  # fmt: skip
     m = res.metrics()
     m["spec"] = str(args.spec)
     m["deforming_wheels"] = [spec.part.front_wheel, spec.part.rear_wheel]
     m["deforming_joints"] = [spec.part.first_joint, spec.part.last_joint]
+    if spec.more:
+        m["more_parts"] = [[q.front_wheel, q.rear_wheel] for q, _ in spec.more]
+    last = spec.more[-1][0] if spec.more else spec.part
     m["final_joint_angles_rad"] = res.psi[-1]
     write_json(out / "metrics.json", m)
     t = np.r_[res.t, res.t[-1] + spec.period]
     since = "time since the switch to local control [s]"
-    error_figure(out / "fig9b_error.png", res.t, res.error, "control-point error $e_w$",
+    # several parts: the first part's control point (the others' errors are in the JSON)
+    error_figure(out / "fig9b_error.png", res.t, res.error[:, :6], "control-point error $e_w$",
                  time_label=since)  # fmt: skip
     v2_dc_figure(out / "fig9c_v2_dc.png", res.t, res.V2, res.d_c, time_label=since)
     joint_limits_figure(
         out / "joint_angles.png", spec.robot, t, res.psi,
-        range(spec.part.first_joint, spec.part.last_joint + 1), time_label=since,
+        range(spec.part.first_joint, last.last_joint + 1), time_label=since,
     )  # fmt: skip
     before = forward_kinematics(spec.robot, res.psi[0]).points
     after = forward_kinematics(spec.robot, res.psi[-1]).points

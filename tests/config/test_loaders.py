@@ -186,3 +186,38 @@ def test_belly_sensors_are_part_of_the_robot():
     on = read_robot({"preset": "t2-snake-3.1", "belly_sensors": True})
     assert on.belly_sensors is True and on.name == "t2-snake-3.1"
     assert on != read_robot("t2-snake-3.1")
+
+
+TWO_PARTS = ROOT / "examples" / "preview" / "two-parts.toml"
+
+
+def test_a_preview_spec_with_further_parts(tmp_path):
+    spec = load_preview_spec(TWO_PARTS)
+    assert [(q.front_wheel, q.rear_wheel) for q, _ in spec.more] == [(5, 8)]
+    assert spec.more[0][1] == (0.0, 0.0, 0.15)
+    base = TWO_PARTS.read_text()
+    for old, new, needle in [
+        ("front_wheel = 5", "front_wheel = 4", "more_parts: deforming parts must be disjoint"),
+        ("rear_wheel = 8", "rear_wheel = 9", "more_parts[0]: rear_wheel must be in"),
+        ("target_point = [0.0, 0.0, 0.15]", "target_point = [0.0, 0.15]", "more_parts[0]"),
+        ("\n[[more_parts]]\n", "\n[zz]\n", "more_parts must be an array of tables"),
+    ]:
+        p = tmp_path / "bad.toml"
+        text = base.replace(old, new)
+        if new == "\n[zz]\n":  # more_parts as a number instead of tables
+            text = "more_parts = 3\n" + base[: base.index("\n[[more_parts]]\n")]
+        p.write_text(text)
+        with pytest.raises(ConfigError) as e:
+            load_preview_spec(p)
+        assert needle in str(e.value) and str(e.value).startswith(str(p)), str(e.value)
+
+
+def test_preview_cli_runs_two_parts(tmp_path):
+    import json
+
+    from snakeshape.cli import main
+
+    assert main(["preview", str(TWO_PARTS), "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["more_parts"] == [[5, 8]] and m["ok"] is True
+    assert m["d_c_final_m"] < 0.05 and m["max_position_error_m"] < 0.02

@@ -260,6 +260,16 @@ def part_from_table(table: Any, robot: RobotParams, where: str = "deforming") ->
         raise ConfigError(f"{where}: {exc}") from None
 
 
+@dataclass(frozen=True)
+class MorePartTable:
+    """``[[more_parts]]``: a further deforming part behind ``[deforming]``, previewed with
+    it (several parts at once, docs/method.md §4c); its p_st in its own Σ_base [m]."""
+
+    front_wheel: int
+    rear_wheel: int
+    target_point: tuple[float, float, float]
+
+
 # ------------------------------------------------------------------ preview spec
 @dataclass(frozen=True)
 class PreviewFile:
@@ -279,12 +289,43 @@ class PreviewSpec:
     settings: LocalSettings
     duration: float
     period: float
+    #: further parts behind ``part``, each with its p_st in its own Σ_base
+    more: tuple[tuple[DeformingPart, tuple[float, float, float]], ...] = ()
+
+
+def _more_parts(
+    table: Any, robot: RobotParams, first: DeformingPart
+) -> tuple[tuple[DeformingPart, tuple[float, float, float]], ...]:
+    """``[[more_parts]]`` as (part, p_st) pairs, checked with the first part."""
+    from snakeshape.control.multi_part import check_parts
+
+    if table is None:
+        return ()
+    if not isinstance(table, list):
+        raise ConfigError(
+            f"more_parts must be an array of tables ([[more_parts]]), got {show(table)}"
+        )
+    out = []
+    for i, t in enumerate(table):
+        where = f"more_parts[{i}]"
+        p = read_dataclass(MorePartTable, t, where)
+        try:
+            part = DeformingPart(robot, p.front_wheel, p.rear_wheel)
+        except SnakeshapeError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        tp = p.target_point
+        out.append((part, (float(tp[0]), float(tp[1]), float(tp[2]))))
+    try:
+        check_parts([first, *(q for q, _ in out)])
+    except SnakeshapeError as exc:
+        raise ConfigError(f"more_parts: {exc}") from None
+    return tuple(out)
 
 
 def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
     """A preview spec; a target trajectory longer than the preview (``T > duration``)
     and a run estimated beyond the computing bound are refused."""
-    tables = ("robot", "initial_joint_angles", "deforming", "local")
+    tables = ("robot", "initial_joint_angles", "deforming", "local", "more_parts")
     top = read_dataclass(PreviewFile, data, "", extra_keys=tables)
     robot = read_robot(data.get("robot"))
     psi0 = joint_vector_from_spec(
@@ -293,6 +334,7 @@ def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
     if "deforming" not in data:
         raise ConfigError("deforming: a preview spec needs a [deforming] table")
     part = part_from_table(data["deforming"], robot)
+    more = _more_parts(data.get("more_parts"), robot, part)
     settings = local_settings_from_table(data.get("local", {}))
     duration = settings.T if top.duration is None else top.duration
     if top.period > duration:
@@ -302,12 +344,13 @@ def preview_spec_from_dict(data: dict[str, Any]) -> PreviewSpec:
             f"local.T = {settings.T} s is longer than duration = {duration} s: the target "
             "trajectory would be cut off (make duration ≥ T)"
         )
-    est = estimate_preview_seconds(part.n_c, duration, top.period)
+    n_c = part.n_c + sum(q.n_c for q, _ in more)
+    est = estimate_preview_seconds(n_c, duration, top.period)
     check_estimate(
-        f"preview: {duration / top.period:.0f} steps of a {part.n_c}-joint part", est,
+        f"preview: {duration / top.period:.0f} steps of {n_c} deforming joints", est,
         "shorten duration or lengthen period",
     )  # fmt: skip
-    return PreviewSpec(robot, psi0, part, settings, duration, top.period)
+    return PreviewSpec(robot, psi0, part, settings, duration, top.period, more)
 
 
 def load_preview_spec(path: str | Path) -> PreviewSpec:

@@ -38,6 +38,7 @@ def _tables() -> list[tuple[str, type | Callable[..., Any]]]:
         ('curve spec: `[[segments]]` (type = "helix")', specs.HelixSegment),
         ("preview spec: top level", specs.PreviewFile),
         ("`[deforming]`", specs.PartTable),
+        ("`[[more_parts]]` (preview spec)", specs.MorePartTable),
         ("`[local]`, `[phases.local]`, `[autonomy.planner.local]`", LocalSettings),
         ("scenario: top level", sc.ScenarioFile),
         ("`[sim]`", SimParams),
