@@ -20,7 +20,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import replace
 from enum import StrEnum
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -151,7 +151,8 @@ class SnakeController:
                 f"got {settings.target_point[2]}; preview it and pass force=True to insist"
             )
         self.local = LocalController(part, settings, self.psi_cmd[part.joint_slice])
-        self._enter_local((part,), part.joint_slice, part.trailing_joints(), np.ones(0))
+        trail = part.trailing_joints()
+        self._enter_local((part,), part.joint_slice, trail, np.ones(trail.stop - trail.start))
 
     def start_local_parts(
         self,
@@ -216,7 +217,7 @@ class SnakeController:
         l = self.robot.link_length
         s_tr = joint_arclengths(self.robot, self._s_frozen)[idx]
         self._trail_edges = np.concatenate([s_tr - l, s_tr + l])
-        self._trail_shift = np.concatenate([shift, shift]) if shift.size else np.ones(0)
+        self._trail_shift = np.concatenate([shift, shift])
         self._trail_yaw = idx % 2 == 0
         self.mode = Mode.LOCAL
 
@@ -315,23 +316,17 @@ class SnakeController:
         from snakeshape.control import kernels as _kernels
 
         assert self.part is not None and isinstance(self.local, LocalController)
-        assert self._frozen_track is not None
         part, robot, dt = self.part, self.robot, self.dt
-        l, T = robot.link_length, self.local.settings.T
-        t1 = (self.k_local + 1 + np.arange(steps)) * dt  # each period's end, from counts
-        sigma = l * np.minimum(2.0 * t1 / T, 2.0)
-        m = self._trail_edges.size // 2
-        fy, fp = self._frozen_track.cumulative(
-            (self._trail_edges[None, :] + sigma[:, None]).ravel()
-        )
-        fy, fp = fy.reshape(steps, 2 * m), fp.reshape(steps, 2 * m)
-        trail = np.where(self._trail_yaw, fy[:, :m] - fy[:, m:], fp[:, :m] - fp[:, m:])
         o = _kernels.local_rollout(
             self.psi_cmd, part.joint_slice.start, part.n_c, *self.local.kernel_inputs,
             self.k_local, dt, self.local.settings.safety_band,
             robot.joint_speed_limit * dt, robot.joint_limits, part.last_joint,
-            np.ascontiguousarray(trail), part.middle_index,
+            np.ascontiguousarray(self._trail_rows(steps)), part.middle_index,
         )  # fmt: skip
+        return self._take_rollout(o, steps)
+
+    def _take_rollout(self, o: Any, steps: int) -> LocalRollout:
+        """A compiled rollout's result: the controller left where the periods leave it."""
         if not o.finite:
             raise SnakeshapeError("local control produced a non-finite joint speed")
         self.psi_cmd = o.psi[-1].copy()
@@ -341,15 +336,16 @@ class SnakeController:
                             o.speed_scale, o.middle_height)  # fmt: skip
 
     def _trail_rows(self, steps: int) -> np.ndarray:
-        """The following joints' targets for the next ``steps`` periods, (steps, m)."""
+        """The following joints' targets for the next ``steps`` periods, (steps, m): the
+        stored curve shifted toward the head by σ_t = l·min(2t/T, 2) per part ahead (Eq. 3
+        over each joint's window), t the end of each period from the step count."""
         assert self._frozen_track is not None and self.local is not None
         l, T, dt = self.robot.link_length, self.local.settings.T, self.dt
         t1 = (self.k_local + 1 + np.arange(steps)) * dt  # each period's end, from counts
         sigma = l * np.minimum(2.0 * t1 / T, 2.0)
         m = self._trail_edges.size // 2
-        shift = self._trail_shift if self._trail_shift.size else np.ones(2 * m)
-        fy, fp = self._frozen_track.cumulative(
-            (self._trail_edges[None, :] + sigma[:, None] * shift[None, :]).ravel()
+        fy, fp = self._frozen_track.cumulative(  # one interpolation pass for all windows
+            (self._trail_edges[None, :] + sigma[:, None] * self._trail_shift[None, :]).ravel()
         )
         fy, fp = fy.reshape(steps, 2 * m), fp.reshape(steps, 2 * m)
         return np.where(self._trail_yaw, fy[:, :m] - fy[:, m:], fp[:, :m] - fp[:, m:])
@@ -370,13 +366,7 @@ class SnakeController:
             loc.settings.safety_band, robot.joint_speed_limit * dt, robot.joint_limits,
             follow.astype(np.int64), np.ascontiguousarray(trail),
         )  # fmt: skip
-        if not o.finite:
-            raise SnakeshapeError("local control produced a non-finite joint speed")
-        self.psi_cmd = o.psi[-1].copy()
-        self.k_local += steps
-        self.rate_limited_count += int(o.limited)
-        return LocalRollout(o.psi, o.error, o.d_c, o.V, o.V2, o.sigma_min, o.u,
-                            o.speed_scale, o.middle_height)  # fmt: skip
+        return self._take_rollout(o, steps)
 
     def _local_step(self, meas: np.ndarray) -> Command:
         assert self.part is not None and self.local is not None
@@ -393,18 +383,8 @@ class SnakeController:
         np.minimum(dc, meas[sl] + band, out=dc)
         np.maximum(dc, meas[sl] - band, out=dc)
         new[sl] = dc
-        # following joints: the stored curve shifted toward the head by σ_t per part ahead
-        T = self.local.settings.T
+        new[self._trail] = self._trail_rows(1)[0]  # the following joints
         t1 = (self.k_local + 1) * dt
-        l = robot.link_length
-        sigma = l * min(2.0 * t1 / T, 2.0)
-        assert self._frozen_track is not None
-        tr, m = self._trail, self._trail_edges.size // 2
-        if self._trail_shift.size:  # several parts: each follower shifts by its parts ahead
-            fy, fp = self._frozen_track.cumulative(self._trail_edges + sigma * self._trail_shift)
-        else:
-            fy, fp = self._frozen_track.cumulative(self._trail_edges + sigma)  # one pass
-        new[tr] = np.where(self._trail_yaw, fy[:m] - fy[m:], fp[:m] - fp[m:])  # -∫κ, Eq. 3
         new = self._limit_rate(new)
         np.minimum(new, lim, out=new)
         np.maximum(new, -lim, out=new)
