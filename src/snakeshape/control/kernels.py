@@ -545,6 +545,40 @@ class Rollout(NamedTuple):
 
 
 @njit(cache=True)
+def _command_period(cur, new, u, los, ncs, follow, trail_row, dt, band, rate, lim):
+    """One period of ``SnakeController._local_step`` on the command ``cur`` (in place):
+    each deforming part ``ψ += dt·u`` inside the safety band, the following joints set to
+    ``trail_row``, the whole vector rate limited (``rate`` per period) and clipped to
+    ``±lim``, the numpy controller's operations in its order. Returns 1 when the rate
+    limit acted, else 0."""
+    nj = cur.size
+    for j in range(nj):
+        new[j] = cur[j]
+    i0 = 0
+    for p in range(los.size):
+        lo = los[p]
+        for k in range(ncs[p]):
+            d = cur[lo + k] + dt * u[i0 + k]
+            d = min(d, cur[lo + k] + band)
+            new[lo + k] = max(d, cur[lo + k] - band)
+        i0 += ncs[p]
+    for j in range(follow.size):
+        new[follow[j]] = trail_row[j]
+    peak = 0.0
+    for j in range(nj):
+        peak = max(peak, abs(new[j] - cur[j]))
+    limited = 0
+    if peak > rate:
+        limited = 1
+        for j in range(nj):
+            st = min(new[j] - cur[j], rate)
+            new[j] = cur[j] + max(st, -rate)
+    for j in range(nj):
+        cur[j] = max(min(new[j], lim[j]), -lim[j])
+    return limited
+
+
+@njit(cache=True)
 def local_rollout(psi_cmd, lo, n_c, params, trajectory, targets, k0, dt, band, rate, lim,
                   tr_lo, trail, mid):  # fmt: skip
     """``trail.shape[0]`` periods of ``SnakeController._local_step`` against ideal servos.
@@ -572,6 +606,9 @@ def local_rollout(psi_cmd, lo, n_c, params, trajectory, targets, k0, dt, band, r
     psi[0] = cur
     new = np.empty(nj)
     limited = 0
+    los = np.array([lo], dtype=np.int64)
+    ncs = np.array([n_c], dtype=np.int64)
+    follow = np.arange(tr_lo, tr_lo + m)
     for i in range(N):
         o = local_step(cur[lo : lo + n_c].copy(), params, trajectory, targets, (k0 + i) * dt)
         if not math.isfinite(o.peak):
@@ -580,24 +617,7 @@ def local_rollout(psi_cmd, lo, n_c, params, trajectory, targets, k0, dt, band, r
         err[i] = o.error
         d_c[i], V[i], V2[i], smin[i], scale[i] = o.d_c, o.V, o.V2, o.sigma_min, o.speed_scale
         u[i] = o.u
-        for j in range(nj):
-            new[j] = cur[j]
-        for j in range(n_c):
-            d = cur[lo + j] + dt * o.u[j]
-            d = min(d, cur[lo + j] + band)
-            new[lo + j] = max(d, cur[lo + j] - band)
-        for j in range(m):
-            new[tr_lo + j] = trail[i, j]
-        peak = 0.0
-        for j in range(nj):
-            peak = max(peak, abs(new[j] - cur[j]))
-        if peak > rate:
-            limited += 1
-            for j in range(nj):
-                st = min(new[j] - cur[j], rate)
-                new[j] = cur[j] + max(st, -rate)
-        for j in range(nj):
-            cur[j] = max(min(new[j], lim[j]), -lim[j])
+        limited += _command_period(cur, new, o.u, los, ncs, follow, trail[i], dt, band, rate, lim)
         psi[i + 1] = cur
     ch = chain(cur[lo : lo + n_c].copy(), params[0].link_length)
     height[N] = ch.r[mid, 2] - ch.r[0, 2]
@@ -639,12 +659,15 @@ def multi_rollout(psi_cmd, c0, c1, los, ncs, middles, params, trajectories, worl
     limited = 0
     no_targets = np.zeros(0, TARGETS_DTYPE)
     K = prm.K.copy()
+    g3 = np.empty(c1 - c0)  # per-period buffers, allocated once
+    u_ctrl = np.empty(nd)
+    u_evl = np.empty(nd)
     for i in range(N):
         t = (k0 + i) * dt
         ch = chain(cur[c0:c1].copy(), prm.link_length)
         r, axes = ch.r, ch.axes
         # V3 over all parts on the chain, its gradient for every chain joint
-        g3 = np.zeros(c1 - c0)
+        g3[:] = 0.0
         V3 = 0.0
         dmax = 0.0
         for j in range(m):
@@ -661,8 +684,6 @@ def multi_rollout(psi_cmd, c0, c1, los, ncs, middles, params, trajectories, worl
                 g3[k] += 2.0 * (x0 * e0 + x1 * e1 + x2 * e2)
         # V1 over all deforming joints (1/N)
         V1 = 0.0
-        u_ctrl = np.empty(nd)
-        u_evl = np.empty(nd)
         V2 = 0.0
         sm = math.inf
         i0 = 0
@@ -712,28 +733,7 @@ def multi_rollout(psi_cmd, c0, c1, los, ncs, middles, params, trajectories, worl
         d_c[i], V2s[i], smin[i], scale[i] = dmax, V2, sm, sc
         V[i] = prm.a1 * V1 + prm.a3 * V3 + (prm.a2 * V2 if prm.a2 != 0.0 else 0.0)
         u_all[i] = u
-        for j in range(nj):
-            new[j] = cur[j]
-        i0 = 0
-        for j in range(m):
-            lo, nc = los[j], ncs[j]
-            for k in range(nc):
-                d = cur[lo + k] + dt * u[i0 + k]
-                d = min(d, cur[lo + k] + band)
-                new[lo + k] = max(d, cur[lo + k] - band)
-            i0 += nc
-        for j in range(follow.size):
-            new[follow[j]] = trail[i, j]
-        pk = 0.0
-        for j in range(nj):
-            pk = max(pk, abs(new[j] - cur[j]))
-        if pk > rate:
-            limited += 1
-            for j in range(nj):
-                st = min(new[j] - cur[j], rate)
-                new[j] = cur[j] + max(st, -rate)
-        for j in range(nj):
-            cur[j] = max(min(new[j], lim[j]), -lim[j])
+        limited += _command_period(cur, new, u, los, ncs, follow, trail[i], dt, band, rate, lim)
         psi[i + 1] = cur
     pc = chain(cur[los[0] : los[0] + ncs[0]].copy(), prm.link_length)
     height[N] = pc.r[(ncs[0] - 1) // 2, 2] - pc.r[0, 2]
