@@ -207,12 +207,27 @@ def random_belly_obstacles(
         far = [j for j in range(first_joint, last_joint + 1) if abs(j - joints[0]) >= 4]
         if far:
             joints.append(int(rng.choice(far)))
+    boxes = _random_belly_boxes(rng, sorted(joints), link_length, (min_height, max_height),
+                                (min_length, max_length), width)  # fmt: skip
+    return Terrain(boxes, f"belly-random-{seed}")
+
+
+def _random_belly_boxes(
+    rng: np.random.Generator,
+    joints: list[int],
+    link_length: float,
+    heights: tuple[float, float],
+    lengths: tuple[float, float],
+    width: float,
+) -> tuple[Box, ...]:
+    """One box centred under each of ``joints`` (joint k at x = -k l), its height and then
+    its length drawn uniformly from ``rng`` box by box (the seeded families' order)."""
     boxes = []
-    for i, j in enumerate(sorted(joints)):
-        h = float(rng.uniform(min_height, max_height))
-        length = float(rng.uniform(min_length, max_length))
+    for i, j in enumerate(joints):
+        h = float(rng.uniform(*heights))
+        length = float(rng.uniform(*lengths))
         boxes.append(Box(-j * link_length, 0.0, length, width, h, f"obstacle{i + 1}"))
-    return Terrain(tuple(boxes), f"belly-random-{seed}")
+    return tuple(boxes)
 
 
 def belly_boxes(
@@ -253,8 +268,8 @@ def random_double_belly(
     ``rear_joints``, each with a random height and length as in
     :func:`random_belly_obstacles`. The defaults put one box under each of the two
     disjoint 7-joint parts of the 9-wheel robot (wheels 1-4 and 5-8), ahead of the
-    part's last two links (docs/scenarios.md explains the choice). Deterministic per
-    ``seed``.
+    part's last two links (docs/stepfield.md, "Field families", explains the
+    choice). Deterministic per ``seed``.
     """
     require_positive("link_length", link_length)
     for name, (lo, hi) in (("front_joints", front_joints), ("rear_joints", rear_joints)):
@@ -267,9 +282,6 @@ def random_double_belly(
         )
     rng = np.random.default_rng(seed)
     joints = [int(rng.integers(lo, hi + 1)) for lo, hi in (front_joints, rear_joints)]
-    boxes = []
-    for i, j in enumerate(joints):
-        h = float(rng.uniform(min_height, max_height))
-        length = float(rng.uniform(min_length, max_length))
-        boxes.append(Box(-j * link_length, 0.0, length, width, h, f"obstacle{i + 1}"))
-    return Terrain(tuple(boxes), f"belly-double-random-{seed}")
+    boxes = _random_belly_boxes(rng, joints, link_length, (min_height, max_height),
+                                (min_length, max_length), width)  # fmt: skip
+    return Terrain(boxes, f"belly-double-random-{seed}")
