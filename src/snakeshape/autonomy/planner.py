@@ -99,6 +99,36 @@ PlanKey = tuple[float, ...]
 Point = tuple[float, float, float]
 
 
+def plan_key(parts: Sequence[DeformingPart], height: float) -> PlanKey:
+    """The tried-plan name of ``parts`` (head to tail) lifting to ``height`` [m]."""
+    key: PlanKey = (parts[0].front_wheel, parts[0].rear_wheel, round(height, 3))
+    return key + tuple(float(w) for q in parts[1:] for w in (q.front_wheel, q.rear_wheel))
+
+
+def start_parts(
+    controller: SnakeController,
+    part: DeformingPart,
+    settings: LocalSettings,
+    more: Sequence[tuple[DeformingPart, Point]] = (),
+    force: bool = False,
+) -> None:
+    """Start local control of ``part`` (``settings``, its extra targets kept) and the
+    ``more`` parts behind it, switch back left to the caller (plans and the console's
+    Execute alike)."""
+    ls = replace(settings, switch_back_after=None)
+    if more:
+        parts = (part, *(q for q, _ in more))
+        targets = (settings.target_point, *(t for _, t in more))
+        controller.start_local_parts(parts, targets, ls, force)
+    else:
+        controller.start_local(part, ls, force)
+
+
+def wheels_text(parts: Sequence[DeformingPart]) -> str:
+    """The parts' wheels as reports name them: ``3-7`` or ``1-4+5-8``."""
+    return "+".join(f"{p.front_wheel}-{p.rear_wheel}" for p in parts)
+
+
 @dataclass(frozen=True)
 class RecoveryPlan:
     """A deforming part and settings, with what the preview said of them.
@@ -132,16 +162,12 @@ class RecoveryPlan:
 
     def start(self, controller: SnakeController, force: bool = False) -> None:
         """Switch ``controller`` to this plan's local control (switch back left to the caller)."""
-        ls = replace(self.settings, switch_back_after=None)
-        if self.more:
-            controller.start_local_parts(self.parts, self.targets, ls, force)
-        else:
-            controller.start_local(self.part, ls, force)
+        start_parts(controller, self.part, self.settings, self.more, force)
 
     @property
     def wheels(self) -> str:
         """The parts' wheels, e.g. ``3-7`` or ``1-4+5-8``."""
-        return "+".join(f"{p.front_wheel}-{p.rear_wheel}" for p in self.parts)
+        return wheels_text(self.parts)
 
     @property
     def reason(self) -> str:
@@ -255,8 +281,7 @@ def evaluate_plan(
     elif lift < min_clearance:
         verdict = Verdict.LOW_LIFT
     if key is None:
-        key = (part.front_wheel, part.rear_wheel, round(settings.target_point[2], 3))
-        key += tuple(float(w) for q, _ in more for w in (q.front_wheel, q.rear_wheel))
+        key = plan_key(parts, settings.target_point[2])
     return RecoveryPlan(part, settings, verdict, lift, float(m["max_joint_ratio"]),
                         tuple(flags), key, tuple(more))  # fmt: skip
 
@@ -296,7 +321,7 @@ def plan_recovery(
     for span in s.spans:
         for part in _covering_parts(robot, points, span):
             for h in s.heights:
-                key = (part.front_wheel, part.rear_wheel, round(h, 3))
+                key = plan_key((part,), h)
                 if key in banned or tried >= s.max_candidates:
                     continue
                 tried += 1
@@ -405,18 +430,17 @@ def multi_part_plans(
     for n_groups in range(2, len(points) + 1):
         for groups in _splits(points, n_groups):
             for parts in _part_choices(robot, groups, s.spans, s.max_multi_candidates):
+                first = parts[0]
+                chord = (first.n_c - 3) * l
+                # each later part's stuck joint along its Σ_base x now (not per height)
+                xs = [_along(robot, q, psi, [stuck_joint(p) for p in g])
+                      for q, g in zip(parts[1:], groups[1:], strict=True)]  # fmt: skip
                 for h in s.heights:
-                    key: PlanKey = (parts[0].front_wheel, parts[0].rear_wheel, round(h, 3))
-                    key += tuple(float(w) for q in parts[1:] for w in (q.front_wheel, q.rear_wheel))
+                    key = plan_key(parts, h)
                     if key in banned or tried >= s.max_multi_candidates:
                         continue
                     tried += 1
-                    first = parts[0]
-                    chord = (first.n_c - 3) * l
-                    more = []
-                    for part, g in zip(parts[1:], groups[1:], strict=True):
-                        x = _along(robot, part, psi, [stuck_joint(p) for p in g])
-                        more.append((part, (x, 0.0, float(h))))
+                    more = [(q, (x, 0.0, float(h))) for q, x in zip(parts[1:], xs, strict=True)]
                     ls = replace(s.base, target_point=(0.5 * chord, 0.0, float(h)),
                                  extra_targets=())  # fmt: skip
                     plans.append(evaluate_plan(robot, psi, first, ls, points, s.min_clearance,

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from snakeshape.autonomy.planner import wheels_text
 from snakeshape.console.driver import (
     ConsoleCommand,
     Pause,
@@ -551,9 +552,7 @@ class ConsoleApp:
         self._show_preview(summary)
         self.confirm.value = False
         self.session.send(cmd)
-        wheels = "+".join(
-            f"{q.front_wheel}-{q.rear_wheel}" for q in (cmd.part, *(m for m, _ in cmd.more))
-        )
+        wheels = wheels_text((cmd.part, *(m for m, _ in cmd.more)))
         self._say(f"executing local control of wheels {wheels}")
 
     def _on_resume(self, event: Any) -> None:

@@ -38,11 +38,12 @@ import queue
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from snakeshape.autonomy.planner import start_parts, wheels_text
 from snakeshape.autonomy.preview import SupportCheck
 from snakeshape.autonomy.stuck import StuckDetector, StuckReport, StuckRule
 from snakeshape.autonomy.travel import HeadTravel
@@ -544,15 +545,10 @@ class ConsoleDriver:
                 raise SnakeshapeError("the run has not started")
             if self.supervisor is not None:
                 raise SnakeshapeError("the autonomous operator drives: switch to manual first")
-            ls = replace(cmd.settings, switch_back_after=None)
-            parts = (cmd.part, *(q for q, _ in cmd.more))
-            targets = (cmd.settings.target_point, *(tp for _, tp in cmd.more))
-            if cmd.more:
-                ctl.start_local_parts(parts, targets, ls)
-            else:
-                ctl.start_local(cmd.part, ls)
+            start_parts(ctl, cmd.part, cmd.settings, cmd.more)
             self.recoveries += 1
-            wheels = "+".join(f"{q.front_wheel}-{q.rear_wheel}" for q in parts)
+            targets = (cmd.settings.target_point, *(tp for _, tp in cmd.more))
+            wheels = wheels_text((cmd.part, *(q for q, _ in cmd.more)))
             self.events.append(Event(t, EventKind.RECOVER, wheels))
             pts = "; ".join(f"({tp[0]:.3f}, {tp[1]:.3f}, {tp[2]:.3f})" for tp in targets)
             what = f"execute wheels {wheels}, p_st = {pts} {cmd.note}"

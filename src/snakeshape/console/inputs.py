@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from snakeshape.control.multi_part import check_parts
 from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.deforming import DeformingPart
 from snakeshape.kinematics.robot import RobotParams
@@ -93,8 +94,6 @@ def read_more_parts(
     Each part must lie behind the one before it (the first: the front/rear fields),
     with at least one joint between them.
     """
-    from snakeshape.control.multi_part import check_parts
-
     s = str(text).strip()
     if not s:
         return ()

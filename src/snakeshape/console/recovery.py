@@ -27,11 +27,20 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from snakeshape.autonomy.planner import PlanKey, PlannerSettings, RecoveryPlan, choose_plan
+from snakeshape.autonomy.planner import (
+    PlanKey,
+    PlannerSettings,
+    RecoveryPlan,
+    choose_plan,
+    plan_key,
+    wheels_text,
+)
 from snakeshape.autonomy.preview import PreviewResult, SupportCheck, preview
 from snakeshape.autonomy.stuck import StuckPoint, locate_stuck_points
 from snakeshape.console.driver import Execute
 from snakeshape.control.local_control import LocalSettings
+from snakeshape.control.multi_part import check_parts, check_targets
+from snakeshape.drivers.field import terrain_check
 from snakeshape.errors import SnakeshapeError
 from snakeshape.interface import Reading
 from snakeshape.kinematics.deforming import F_BASE, DeformingPart
@@ -89,7 +98,7 @@ class PagePreview:
         m = self.result.metrics()
         parts = (self.part, *(q for q, _ in self.more))
         targets = (self.settings.target_point, *(t for _, t in self.more))
-        wheels = "+".join(f"{q.front_wheel}-{q.rear_wheel}" for q in parts)
+        wheels = wheels_text(parts)
         pts = "; ".join(f"({tp[0]:.3f}, {tp[1]:.3f}, {tp[2]:.3f})" for tp in targets)
         flags = ", ".join(self.flags) if self.flags else "none"
         where = m.get("terrain_intrusion_at") or ""
@@ -158,8 +167,6 @@ class RecoveryDesk:
     def set_more(self, more: tuple[tuple[DeformingPart, Point], ...]) -> None:
         """Further parts behind the first, each with its p_st in its own Σ_base (checked
         with the first: disjoint, head to tail); () for one part."""
-        from snakeshape.control.multi_part import check_parts, check_targets
-
         more = tuple(more)
         with self._lock:
             if more:
@@ -212,8 +219,6 @@ class RecoveryDesk:
         contacts now) the static stability flag too; the whole-body flag against the
         belief's map and the located stuck ``points`` (the field supervisor's rule,
         :func:`~snakeshape.drivers.field.terrain_check`)."""
-        from snakeshape.drivers.field import terrain_check
-
         with self._lock:
             part, settings, more = self.part, self.settings, self.more
         t0 = time.perf_counter()
@@ -281,8 +286,6 @@ class RecoveryDesk:
         up = belief.pose.up  # world up in the head frame, as the robot believes it
         with self._lock:
             tried = set(self.tried)
-        from snakeshape.drivers.field import terrain_check
-
         terrain = terrain_check(self.robot, belief, points, psi)
         best = choose_plan(self.robot, psi, points, self.planner, tried, up, support, terrain)
         if best is None:
@@ -334,9 +337,6 @@ class RecoveryDesk:
                     and sug.more == summary.more):  # fmt: skip
                 self.tried.add(sug.key)  # the suggestion, as the planner names it
             else:  # a plan of the operator's own
-                key: tuple[float, ...] = (p.front_wheel, p.rear_wheel, round(tp[2], 3))
-                key += tuple(
-                    float(w) for q, _ in summary.more for w in (q.front_wheel, q.rear_wheel)
-                )
+                key = plan_key((p, *(q for q, _ in summary.more)), tp[2])
                 self.tried.add(key)
         return Execute(summary.part, summary.settings, note, summary.more), summary
