@@ -29,8 +29,19 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from snakeshape.control import kernels as _kernels
-from snakeshape.control.evaluation import EvaluationWeights, trace_terms, v1_and_grad
-from snakeshape.control.local_control import LocalSettings, LocalStep, damped_pinv, pose_error
+from snakeshape.control.evaluation import (
+    EvaluationWeights,
+    trace_terms,
+    v1_and_grad,
+    v2_and_grad,
+)
+from snakeshape.control.local_control import (
+    LocalSettings,
+    LocalStep,
+    control_law,
+    damped_pinv,
+    pose_error,
+)
 from snakeshape.control.trajectory import TargetTrajectory
 from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.deforming import DeformingPart, chain_kinematics, part_state
@@ -86,6 +97,7 @@ class ChainLayout:
         middles: chain index of each part's middle joint.
         deforming: 0-based full-vector indices of all deforming joints, head to tail.
         chain_deforming: the same, as chain indices.
+        spans: each part's slice of ``deforming``.
     """
 
     def __init__(self, parts: Sequence[DeformingPart]):
@@ -97,7 +109,9 @@ class ChainLayout:
             [np.arange(p.joint_slice.start, p.joint_slice.stop) for p in parts]
         )
         self.chain_deforming = self.deforming - self.start
-        self.spans = [slice(o, o + p.n_c) for o, p in zip(self.offsets, parts, strict=True)]
+        ends = np.cumsum([p.n_c for p in parts])
+        #: each part's slice of the deforming joints (head to tail)
+        self.spans = [slice(int(e) - p.n_c, int(e)) for e, p in zip(ends, parts, strict=True)]
 
 
 def world_targets(
@@ -136,6 +150,18 @@ def v3_multi_and_grad(
     return V3, d, g
 
 
+def joint_and_target_terms(
+    layout: ChainLayout, psi: np.ndarray, targets: np.ndarray, weights: EvaluationWeights,
+    link_length: float,
+) -> tuple[float, float, np.ndarray, np.ndarray]:  # fmt: skip
+    """V1 over all deforming joints, V3 over all parts on the chain from joint 2a_1, each
+    part's distance, and ``a1 ∇V1 + a3 ∇V3`` over the deforming joints (head to tail)."""
+    r, axes, _ = chain_kinematics(psi[layout.start : layout.stop], True, link_length)
+    V1, g1 = v1_and_grad(psi[layout.deforming], weights.psi_th)
+    V3, d, g3c = v3_multi_and_grad(r, axes, layout.middles, targets)
+    return V1, V3, d, weights.a1 * g1 + weights.a3 * g3c[layout.chain_deforming]
+
+
 def multi_evaluation(
     parts: Sequence[DeformingPart],
     psi: np.ndarray,
@@ -149,25 +175,15 @@ def multi_evaluation(
     same terms with its damped J†.
     """
     lay = ChainLayout(parts)
-    l = parts[0].robot.link_length
-    r, axes, _ = chain_kinematics(psi[lay.start : lay.stop], True, l)
-    V1, g1 = v1_and_grad(psi[lay.deforming], weights.psi_th)
-    V3, _, g3c = v3_multi_and_grad(r, axes, lay.middles, targets)
-    g = weights.a1 * g1 + weights.a3 * g3c[lay.chain_deforming]
+    V1, V3, _, g = joint_and_target_terms(lay, psi, targets, weights, parts[0].robot.link_length)
     V = weights.a1 * V1 + weights.a3 * V3
     if weights.a2 != 0.0:
-        i0 = 0
-        for p in parts:
-            st = part_state(p, psi[p.joint_slice])
-            A = st.J @ st.J.T
-            det = float(np.linalg.det(A))
-            if not det > 1e-300:
+        for p, span in zip(parts, lay.spans, strict=True):
+            V2, g2 = v2_and_grad(part_state(p, psi[p.joint_slice]))  # Eq. 20 per part, §5
+            if not math.isfinite(V2):
                 return math.inf, np.zeros(lay.deforming.size)
-            V2 = 1.0 / det
-            G = np.linalg.solve(A, st.J)
             V += weights.a2 * V2
-            g[i0 : i0 + p.n_c] += weights.a2 * (-2.0 * V2 * trace_terms(st, G))
-            i0 += p.n_c
+            g[span] += weights.a2 * g2
     return V, g
 
 
@@ -227,11 +243,8 @@ class MultiLocalController:
         s = self.settings
         w = s.weights
         q = np.asarray(psi, dtype=float)
-        lay = self.layout
-        r, axes, _ = chain_kinematics(q[lay.start : lay.stop], True, self.part.robot.link_length)
-        V1, g1 = v1_and_grad(q[lay.deforming], w.psi_th)
-        V3, d, g3c = v3_multi_and_grad(r, axes, lay.middles, self.world_targets)
-        eta = w.a1 * g1 + w.a3 * g3c[lay.chain_deforming]
+        V1, V3, d, eta = joint_and_target_terms(self.layout, q, self.world_targets, w,
+                                                self.part.robot.link_length)  # fmt: skip
         m = len(self.parts)
         err = np.empty(6 * m)
         u_ctrl = np.empty(self.n_deforming)
@@ -239,8 +252,7 @@ class MultiLocalController:
         V2 = 0.0
         smin, lam = math.inf, 0.0
         first = None
-        i0 = 0
-        for j, p in enumerate(self.parts):
+        for j, (p, span) in enumerate(zip(self.parts, self.layout.spans, strict=True)):
             st = part_state(p, q[p.joint_slice])
             first = st if first is None else first
             e, nu = pose_error(st, self.trajectories[j].at(t), self._K)
@@ -249,12 +261,11 @@ class MultiLocalController:
             V2 += pv.V2
             smin = min(smin, pv.sigma_min)
             lam = max(lam, pv.damping)
-            ej = eta[i0 : i0 + p.n_c]
+            ej = eta[span]
             if w.a2 != 0.0:
                 ej = ej + w.a2 * (-2.0 * pv.V2_damped * trace_terms(st, pv.G))
-            u_ctrl[i0 : i0 + p.n_c] = pv.G.T @ nu
-            u_evl[i0 : i0 + p.n_c] = s.k_v * (ej - pv.G.T @ (st.J @ ej))
-            i0 += p.n_c
+            law = control_law(pv.G, st.J, nu, ej, s.k_v, math.inf)  # Eq. 7-9 for this part
+            u_ctrl[span], u_evl[span] = law.u_ctrl, law.u_evl
         u = u_ctrl + u_evl
         peak = float(np.max(np.abs(u)))
         if not math.isfinite(peak):
