@@ -343,12 +343,16 @@ class SnakeController:
         l, T, dt = self.robot.link_length, self.local.settings.T, self.dt
         t1 = (self.k_local + 1 + np.arange(steps)) * dt  # each period's end, from counts
         sigma = l * np.minimum(2.0 * t1 / T, 2.0)
-        m = self._trail_edges.size // 2
-        fy, fp = self._frozen_track.cumulative(  # one interpolation pass for all windows
-            (self._trail_edges[None, :] + sigma[:, None] * self._trail_shift[None, :]).ravel()
-        )
-        fy, fp = fy.reshape(steps, 2 * m), fp.reshape(steps, 2 * m)
-        return np.where(self._trail_yaw, fy[:, :m] - fy[:, m:], fp[:, :m] - fp[:, m:])
+        return self._followers(self._trail_edges + sigma[:, None] * self._trail_shift)
+
+    def _followers(self, edges: np.ndarray) -> np.ndarray:
+        """Eq. 3 on the stored curve over shifted windows ``edges`` (..., 2m) = [lo..., hi...]
+        of the following joints: their targets (..., m), one interpolation pass."""
+        assert self._frozen_track is not None
+        m = edges.shape[-1] // 2
+        fy, fp = self._frozen_track.cumulative(edges.ravel())
+        fy, fp = fy.reshape(edges.shape), fp.reshape(edges.shape)
+        return np.where(self._trail_yaw, fy[..., :m] - fy[..., m:], fp[..., :m] - fp[..., m:])
 
     def _rollout_compiled_multi(self, steps: int) -> LocalRollout:
         from snakeshape.control import kernels as _kernels
@@ -383,8 +387,10 @@ class SnakeController:
         np.minimum(dc, meas[sl] + band, out=dc)
         np.maximum(dc, meas[sl] - band, out=dc)
         new[sl] = dc
-        new[self._trail] = self._trail_rows(1)[0]  # the following joints
+        # the following joints: σ_t at this period's end (as _trail_rows), one period
         t1 = (self.k_local + 1) * dt
+        sigma = robot.link_length * min(2.0 * t1 / self.local.settings.T, 2.0)
+        new[self._trail] = self._followers(self._trail_edges + sigma * self._trail_shift)
         new = self._limit_rate(new)
         np.minimum(new, lim, out=new)
         np.maximum(new, -lim, out=new)
