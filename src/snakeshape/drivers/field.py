@@ -461,11 +461,12 @@ class FieldSupervisor:
         ctl.rebuild_curve(q)
         return self._hold(HOLD)
 
-    def _suspend_odometry(self, on: bool) -> None:
-        """Tell a knowledge source that can (the onboard one) to hold its position."""
+    def _suspend_odometry(self, on: bool, motion: str = "righting") -> None:
+        """Tell a knowledge source that can (the onboard one) to hold its position while
+        ``motion`` ("righting" or "local") runs."""
         suspend = getattr(self.knowledge, "suspend_odometry", None)
         if suspend is not None:
-            suspend(on)
+            suspend(on, motion)
 
     def _end_righting(self, t: float, righted: bool) -> None:
         self._suspend_odometry(False)
@@ -526,7 +527,7 @@ class FieldSupervisor:
             return
         plan.start(ctl)
         if s.hold_position_in_local:  # the head is held: odometry would invent travel
-            self._suspend_odometry(True)
+            self._suspend_odometry(True, "local")
         self._local_end = k + self._local_steps
         self.state = State.RECOVER
         self.events.append(Event(t, EventKind.RECOVER, plan.wheels))

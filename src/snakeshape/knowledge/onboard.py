@@ -16,6 +16,7 @@ from collections import deque
 import numpy as np
 
 from snakeshape.autonomy.stability import body_roll, wheel_ground_points
+from snakeshape.errors import SnakeshapeError
 from snakeshape.estimation.odometry import EstimatorSettings, PoseEstimator
 from snakeshape.estimation.pose import PoseEstimate
 from snakeshape.interface import Reading
@@ -29,6 +30,11 @@ _RECENTRE_M = 0.25  # the map's window follows the head in steps of this [m]
 _ROLLED = 0.8  # [rad] body roll beyond which the wheels are off the ground (on its side)
 _HELD_DRIFT = 0.015  # [m/s] growth of the position σ while held: measured on tipped-side,
 #                      0.09 m along the heading in 6.5 s of righting (it rolls sideways)
+LOCAL_HOLD_SIGMA = 0.05  # [m] σ added once (in quadrature) when local control holds the
+#   head: the head's true displacement over a local phase, measured on 87 phases of the
+#   tuning seeds (belly-random 0-29, belly-double-random 0-29): RMS 0.046 m along x,
+#   0.072 m in the plane, median 0.017 m, 90th percentile 0.094 m (docs/estimation.md)
+HOLD_MOTIONS = ("righting", "local")
 
 
 class OnboardKnowledge:
@@ -81,6 +87,8 @@ class OnboardKnowledge:
         self._n = 0
         self.held_periods = 0  # periods the position was held (body rolled over)
         self.odometry_suspended = False
+        self.hold_motion: str | None = None  # the motion the position is held for
+        self._raise_sigma = 0.0  # σ to add (in quadrature) at the next update
         self.scans_fused = 0
         self.points_fused = 0
 
@@ -100,12 +108,18 @@ class OnboardKnowledge:
         before = self._poses[-1] if self._poses else None
         pose = self.estimator.update(reading, self.ground)
         body = place_body(self.robot, reading, pose)  # once a period (roll ignores the position)
-        rolled = self.odometry_suspended or abs(body_roll(body)) > _ROLLED
-        if before is not None and rolled:
+        rolled = abs(body_roll(body)) > _ROLLED
+        if before is not None and (rolled or self.odometry_suspended):
             # on its side or back the wheels roll in the air: wheel odometry says nothing
             # about where the body goes, so the position is held (the attitude still moves)
             p = np.array(before.position, dtype=float)
-            sig = float(np.max(before.position_sigma)) + _HELD_DRIFT * self.period
+            sig = float(np.max(before.position_sigma))
+            if self.hold_motion == "local" and not rolled:
+                # the controller holds the head: a bounded displacement, added once
+                sig = math.hypot(sig, self._raise_sigma)
+            else:  # righting or rolled over: the body slides, the σ grows with time
+                sig += _HELD_DRIFT * self.period
+            self._raise_sigma = 0.0
             self.estimator.reset(p, pose.rotation, sig, pose.yaw_sigma)
             d = p - pose.position  # FK moves with the head point: shift, do not recompute
             body = body._replace(points=body.points + d, wheel_centres=body.wheel_centres + d)
@@ -124,10 +138,23 @@ class OnboardKnowledge:
         age = 0.0 if self.map is None else reading.time - self._last_scan_t
         return Belief(pose, body, self.ground, self.mode, age)
 
-    def suspend_odometry(self, on: bool) -> None:
-        """Hold the position while a motion that is not driving runs (self-righting: the
-        body rolls sideways on its wheels' sides; wheel odometry would invent travel)."""
-        self.odometry_suspended = bool(on)
+    def suspend_odometry(self, on: bool, motion: str = "righting") -> None:
+        """Hold the position while a motion that is not driving runs; wheel odometry
+        would invent travel.
+
+        ``motion``: ``"righting"`` (the body rolls sideways on its wheels' sides: the
+        position σ grows by 0.015 m/s while held) or ``"local"`` (local body shape
+        control holds the leading part, so the head stays by the controller's design:
+        :data:`LOCAL_HOLD_SIGMA` is added to the σ once, in quadrature, and the σ then
+        stays while held, unless the body rolls over).
+        """
+        if motion not in HOLD_MOTIONS:
+            raise SnakeshapeError(f"motion must be one of {list(HOLD_MOTIONS)}, got {motion!r}")
+        on = bool(on)
+        if on and not (self.odometry_suspended and self.hold_motion == motion):
+            self._raise_sigma = LOCAL_HOLD_SIGMA if motion == "local" else 0.0
+        self.odometry_suspended = on
+        self.hold_motion = motion if on else None
 
     def summary(self) -> dict[str, object]:
         n = max(self._n, 1)
