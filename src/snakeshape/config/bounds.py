@@ -260,6 +260,8 @@ BOUNDS: dict[str, Bound] = {
     "AutonomySettings.time_limit": _b(0.1, 3600.0, "s"),
     "AutonomySettings.max_recoveries": _b(0, 100),
     "AutonomySettings.local_duration": _b(0.05, 3600.0, "s"),
+    "AutonomySettings.settle_window": _b(0.05, 60.0, "s"),
+    "AutonomySettings.settle_tolerance": _b(1e-5, 1.0, "m"),
     "AutonomySettings.blank_after_resume": _b(0.0, 600.0, "s"),
     "AutonomySettings.clear_margin": _b(-100.0, 100.0, "m"),
     "AutonomySettings.max_rightings": _b(0, 100),

@@ -108,6 +108,8 @@ class SnakeController:
         self.parts: tuple[DeformingPart, ...] = ()
         self.local: LocalController | MultiLocalController | None = None
         self.k_local = 0  # control periods since the switch to local control
+        #: the last local-control period's step (None in shape shift)
+        self.last_local: LocalStep | None = None
         self._frozen_track: CurvatureTrack | None = None
         self.rate_limited_count = 0  # periods in which a joint command was rate limited
         self._s_frozen = 0.0
@@ -206,6 +208,7 @@ class SnakeController:
         self.part = parts[0]
         self.parts = parts
         self.k_local = 0
+        self.last_local = None
         self._frozen_track = self.shape_shift.track.copy()
         self._s_frozen = self.shape_shift.s_head
         # following joints' window edges on the frozen curve: [s_i - l, s_i + l] (shifted
@@ -226,6 +229,7 @@ class SnakeController:
         self.rebuild_curve(self.psi_cmd)
         self.mode = Mode.SHAPE_SHIFT
         self.local = None
+        self.last_local = None
         self.part = None
         self.parts = ()
 
@@ -399,6 +403,7 @@ class SnakeController:
         wheels = local_wheel_speeds(part, new, psi_dot, "auto")
         self.psi_cmd = new
         self.k_local += 1
+        self.last_local = info
         if not (math.isfinite(float(np.add.reduce(new))) and math.isfinite(float(wheels.sum()))):
             raise SnakeshapeError("controller produced a non-finite command")
         return Command(new.copy(), wheels, Mode.LOCAL, info, t1)

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -240,6 +241,9 @@ class FieldSupervisor:
         self._calib_steps = int(round(settings.calibration_time / period))
         self.max_steps = int(round(settings.time_limit / period)) + self._calib_steps
         self._local_steps = max(1, int(round(settings.local_duration / period)))
+        n_settle = max(2, int(round(settings.settle_window / period)) + 1)
+        self._settle: deque[tuple[float, ...]] = deque(maxlen=n_settle)  # d_c per part
+        self._settle_from = 0  # the period from which local control may end settled
         self._blank_resume = int(round(settings.blank_after_resume / period))
         self._blank_window = int(round(settings.rule.window / period))
         self.travel = HeadTravel()
@@ -350,7 +354,7 @@ class FieldSupervisor:
         if self._k_tipped >= self._tip_steps:
             return self._on_tipped(k, t, reading, controller, b)
         if self.state == State.RECOVER:
-            if k < self._local_end:
+            if k < self._local_end and not self._local_settled(k, controller):
                 return HOLD
             controller.resume_shape_shift()
             if self.settings.hold_position_in_local:
@@ -370,6 +374,19 @@ class FieldSupervisor:
         head = self.operator.command(b.pose, b.ground, self.stability, b.scan_age)
         self._v = head.v_c
         return self._hold(head)
+
+    def _local_settled(self, k: int, ctl: SnakeController) -> bool:
+        """An automatic method's local phase is over: past T, each part's d_c has
+        changed by less than the settle tolerance over the settle window."""
+        s = self.settings
+        info = ctl.last_local
+        if not s.end_local_when_settled or s.method == "paper" or info is None:
+            return False
+        self._settle.append(info.d_c_parts or (info.d_c,))
+        if k < self._settle_from or len(self._settle) < (self._settle.maxlen or 0):
+            return False
+        d = np.asarray(self._settle, dtype=float)
+        return bool(np.all(np.ptp(d, axis=0) < s.settle_tolerance))
 
     def _goal_with_allowance(self, b: Belief) -> float:
         """The goal plus the allowance for drift; none for an exact pose (zero σ: the oracle)."""
@@ -529,6 +546,9 @@ class FieldSupervisor:
         if s.hold_position_in_local:  # the head is held: odometry would invent travel
             self._suspend_odometry(True, "local")
         self._local_end = k + self._local_steps
+        self._settle.clear()
+        assert ctl.local is not None
+        self._settle_from = k + int(round(ctl.local.settings.T / self.period))
         self.state = State.RECOVER
         self.events.append(Event(t, EventKind.RECOVER, plan.wheels))
 

@@ -53,6 +53,16 @@ class AutonomySettings:
             head stays by the controller's design), so the pose estimate's position is
             held while it runs; wheel odometry would count the trailing part's rolling
             and the spinning of wheels on a high-centred body as travel.
+        local_duration: the longest local body shape control phase [s] (the paper
+            switches back at about 15 s, with T = 10 s).
+        end_local_when_settled: with an automatic method (``auto``, ``auto-single``),
+            local control ends earlier once the motion is over: after the target
+            trajectory's duration T, as soon as every part's distance to its target
+            d_c (from the measured joint angles) has changed by less than
+            ``settle_tolerance`` over ``settle_window``. The paper's setting keeps its
+            fixed ``local_duration``.
+        settle_window: see ``end_local_when_settled`` [s].
+        settle_tolerance: see ``end_local_when_settled`` [m].
     """
 
     method: str = "auto"
@@ -71,6 +81,9 @@ class AutonomySettings:
     calibration_time: float = 2.0
     goal_allowance: float = 0.1
     hold_position_in_local: bool = True
+    end_local_when_settled: bool = True
+    settle_window: float = 0.5
+    settle_tolerance: float = 0.002
     rule: StuckRule = field(default_factory=StuckRule)
     planner: PlannerSettings = field(default_factory=PlannerSettings)
     operator: OperatorSettings = field(default_factory=OperatorSettings)
@@ -81,6 +94,8 @@ class AutonomySettings:
         check_knowledge(self.knowledge)
         require_positive("time_limit", self.time_limit)
         require_positive("local_duration", self.local_duration)
+        require_positive("settle_window", self.settle_window)
+        require_positive("settle_tolerance", self.settle_tolerance)
         if self.max_recoveries < 0:
             raise SnakeshapeError(f"max_recoveries must be ≥ 0, got {self.max_recoveries}")
         if self.max_rightings < 0:
