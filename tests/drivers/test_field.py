@@ -137,6 +137,13 @@ def test_belly_random_starts_on_its_boxes_and_recovers():
     for method in ("paper", "auto"):
         m = run_scenario(sc, video=False, method=method, knowledge="oracle").metrics
         assert m.outcome == Outcome.CROSSED and m.recoveries == 1, method
+        # the local phase: the paper's fixed 15 s; automatic ends once settled, past T
+        start = next(e.t for e in m.events if e.kind == EventKind.RECOVER)
+        end = next(e.t for e in m.events if e.kind == EventKind.RESUME and e.t > start)
+        if method == "paper":
+            assert end - start == pytest.approx(15.0)
+        else:
+            assert 10.0 <= end - start < 15.0
 
 
 def test_without_belly_sensors_the_servos_locate_the_stuck_point(tmp_path):

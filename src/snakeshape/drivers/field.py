@@ -207,6 +207,12 @@ def classify_failure(rep: StuckReport, prev: Episode | None, default: Cause) -> 
     return default
 
 
+EXACT_GOAL_MARGIN = 0.01
+"""[m] past the goal a robot that knows its pose exactly drives before it stops: a body
+stopped exactly on the line settles back (0.35 mm on belly-random seed 4 with the
+oracle), and the run is judged on the tail's final true position."""
+
+
 class FieldSupervisor:
     """Drives a field run: a :class:`~snakeshape.loop.Driver` for :func:`~snakeshape.loop.run_loop`.
 
@@ -389,10 +395,11 @@ class FieldSupervisor:
         return bool(np.all(np.ptp(d, axis=0) < s.settle_tolerance))
 
     def _goal_with_allowance(self, b: Belief) -> float:
-        """The goal plus the allowance for drift; none for an exact pose (zero σ: the oracle)."""
+        """The goal plus the allowance for drift; for an exact pose (zero σ: the oracle)
+        only :data:`EXACT_GOAL_MARGIN`."""
         s = self.settings
         if not np.any(b.pose.position_sigma):
-            return self.goal_x
+            return self.goal_x + EXACT_GOAL_MARGIN
         return self.goal_x + s.goal_allowance * max(self.travel.distance, 0.0) + (
             2.0 * float(b.pose.position_sigma[0])
         )  # fmt: skip
