@@ -276,3 +276,43 @@ def test_keys_and_status_reach_across_the_page_in_time(console):
     assert key_ms < 3000.0 and page_ms < 3000.0
     session.send(SetHead(HOLD))
     page.close()
+
+
+def test_further_parts_are_typed_previewed_and_executed_together(console):
+    """The operator types a second part in *Further parts*; a bad entry is marked and
+    blocks Preview; a good one is previewed with the first part and executed as two
+    parts at once in one controller; Resume returns to shape shift."""
+    app, session, browser = console
+    page = browser.new_page(viewport={"width": 1400, "height": 860})
+    page.goto(app.url)
+    _drive(app, page)
+    session.send(SetHead(HOLD))
+    _field(page, "Front-end wheel").fill("1")
+    _field(page, "Rear-end wheel").fill("4")
+    _wait(lambda: (app.desk.part.front_wheel, app.desk.part.rear_wheel) == (1, 4), 10, "1-4")
+    more = _field(page, "Further parts")
+    more.fill("5-8")  # no target
+    page.get_by_text("needs a target", exact=False).wait_for(timeout=10_000)
+    assert page.get_by_role("button", name="Preview").is_disabled()
+    more.fill("5-8 @ 0.09, 0, 0.25")
+    _wait(lambda: not app._problems and len(app.desk.more) == 1, 10, "the second part")
+    part, target = app.desk.more[0]
+    assert (part.front_wheel, part.rear_wheel) == (5, 8) and target == (0.09, 0.0, 0.25)
+    page.get_by_role("button", name="Preview").click(force=True)
+    _wait(lambda: app.last_preview is not None and len(app.last_preview.more) == 1, 10,
+          "the two-part preview")  # fmt: skip
+    if app.last_preview.flags:  # whatever it flags, the operator may confirm it here
+        page.get_by_text("Confirm flagged plan").click()
+    page.get_by_role("button", name="Execute").click(force=True)
+    _wait(lambda: session.status.mode == "local", 10, "local control")
+    parts = [(p.front_wheel, p.rear_wheel) for p in session.feed._ctl.parts]
+    assert parts == [(1, 4), (5, 8)]  # one controller, both parts
+    recover = [e for e in session.driver.events if e.kind.value == "recover"][-1]
+    assert recover.detail == "1-4+5-8"
+    page.get_by_role("button", name="Resume").click(force=True)
+    _wait(lambda: session.status.mode == "shape_shift", 10, "shape shift")
+    more.fill("")
+    _field(page, "Front-end wheel").fill("3")
+    _field(page, "Rear-end wheel").fill("7")
+    _wait(lambda: not app.desk.more and app.desk.part.front_wheel == 3, 10, "one part again")
+    page.close()
