@@ -301,8 +301,11 @@ def test_further_parts_are_typed_previewed_and_executed_together(console):
     page.get_by_role("button", name="Preview").click(force=True)
     _wait(lambda: app.last_preview is not None and len(app.last_preview.more) == 1, 10,
           "the two-part preview")  # fmt: skip
-    if app.last_preview.flags:  # whatever it flags, the operator may confirm it here
+    flags = app.last_preview.flags
+    assert "target_below_base" not in flags  # the one flag that cannot be confirmed
+    if bool(flags) != bool(app.confirm.value):  # an earlier test may have ticked it
         page.get_by_text("Confirm flagged plan").click()
+        _wait(lambda: bool(app.confirm.value) == bool(flags), 10, "the confirmation")
     page.get_by_role("button", name="Execute").click(force=True)
     _wait(lambda: session.status.mode == "local", 10, "local control")
     parts = [(p.front_wheel, p.rear_wheel) for p in session.feed._ctl.parts]
