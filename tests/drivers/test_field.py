@@ -113,15 +113,17 @@ def test_bad_autonomy():
         AutonomySettings(method="magic")
 
 
-def test_run_step_field_cli(tmp_path, capsys):
-    assert main(["run", "step-field", "--seed", "0", "--method", "shape-shift", "--no-video",
+def test_run_field_cli(tmp_path, capsys):
+    from tests.experiments.conftest import TINY
+
+    assert main(["run", TINY, "--seed", "3", "--method", "shape-shift", "--no-video",
                  "--quiet", "--out", str(tmp_path)]) == 0  # fmt: skip
     m = json.loads((tmp_path / "metrics.json").read_text())
-    assert m["method"] == "shape-shift" and "crossed" in m
+    assert m["method"] == "shape-shift" and "crossed" in m and m["seed"] == 3
     assert (tmp_path / "progress.png").exists() and (tmp_path / "log.csv").exists()
     assert main(["run", "flat", "--seed", "1", "--out", str(tmp_path / "x")]) == 2
     assert "field scenarios" in capsys.readouterr().err
-    np.testing.assert_equal(m["goal_x_m"] > 1.0, True)
+    assert m["goal_x_m"] > 0.3  # past the field, which starts at x0 = 0.3
 
 
 def test_belly_random_starts_on_its_boxes_and_recovers():

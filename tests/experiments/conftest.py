@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-#: A short seeded step field (about a second per trial).
+#: A short seeded step field (about 10 s of simulated time per trial).
 TINY = str(Path(__file__).parent / "data" / "tiny-field.toml")
 
 

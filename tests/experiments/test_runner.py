@@ -88,9 +88,11 @@ def test_failed_log_write_ends_with_a_clear_error_and_keeps_metrics(tmp_path, mo
 def test_metrics_json_round_trip_of_a_field_run_written_to_disk(tmp_path):
     """A field run's metrics.json, as written (NaN as null), reads back to the same result."""
     from snakeshape.experiments.seeding import field_scenario
+    from tests.experiments.conftest import TINY
 
-    sc = field_scenario(load_scenario("step-field"), 0)
+    sc = field_scenario(load_scenario(TINY), 0)
     m = run_scenario(sc, tmp_path, video=False, method="auto").metrics
+    assert m.phases  # a run with something to read back
     back = RunMetrics.from_json(json.loads((tmp_path / "metrics.json").read_text()))
     assert back.to_json() == json.loads((tmp_path / "metrics.json").read_text())
     assert back.outcome == m.outcome and back.events == m.events and back.phases == m.phases

@@ -95,6 +95,7 @@ class StuckReport(NamedTuple):
     progress_ratio: float
     saturation_fraction: float
     tipped_over: bool
+    evidence: float = 0.0  # the span of readings the report rests on [s]
 
     @property
     def multiple(self) -> bool:
@@ -213,7 +214,9 @@ class StuckDetector:
             forces = np.mean(self._belly, axis=0) if sensed is None else np.asarray(sensed)
             points = locate_stuck_points(forces, r.belly_force)
             if points or sensed is None:  # belly sensors that feel nothing overrule it
-                return StuckReport(reading.time, points, float(ratio), math.nan, False)
+                return StuckReport(
+                    reading.time, points, float(ratio), math.nan, False, r.share_window
+                )
         if len(self._cmd) < self._n:
             return None
         dc = self._cmd[-1] - self._cmd[-self._n]
@@ -229,4 +232,4 @@ class StuckDetector:
         points = () if belly is None else locate_stuck_points(belly, r.belly_force)
         if not points and sat < r.saturation_fraction:
             return None
-        return StuckReport(reading.time, points, float(ratio), sat, False)
+        return StuckReport(reading.time, points, float(ratio), sat, False, r.window)

@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import enum
 import math
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -248,7 +247,11 @@ class FieldSupervisor:
         self.max_steps = int(round(settings.time_limit / period)) + self._calib_steps
         self._local_steps = max(1, int(round(settings.local_duration / period)))
         n_settle = max(2, int(round(settings.settle_window / period)) + 1)
-        self._settle: deque[tuple[float, ...]] = deque(maxlen=n_settle)  # d_c per part
+        # d_c per part over the settle window: a ring of rows, columns up to the links
+        self._settle = np.zeros((n_settle, max(1, robot.n_links)))
+        self._settle_hi = np.zeros(self._settle.shape[1])
+        self._settle_lo = np.zeros(self._settle.shape[1])
+        self._settle_n = 0  # rows written since the local phase began
         self._settle_from = 0  # the period from which local control may end settled
         self._blank_resume = int(round(settings.blank_after_resume / period))
         self._blank_window = int(round(settings.rule.window / period))
@@ -260,6 +263,7 @@ class FieldSupervisor:
         self.episodes: list[Episode] = []
         self.tried: set[PlanKey] = set()
         self._blank_until = 0
+        self._pushing_since: float | None = None  # pushing on without a plan since [s]
         self._local_end = 0
         self._v = 0.0
         self._cmd: HeadCommand = HOLD
@@ -364,7 +368,7 @@ class FieldSupervisor:
                 return HOLD
             controller.resume_shape_shift()
             if self.settings.hold_position_in_local:
-                self._suspend_odometry(False)
+                self._release_position()
             self.detector.reset()
             self.events.append(Event(t, EventKind.RESUME))
             self.state = State.DRIVE
@@ -381,6 +385,26 @@ class FieldSupervisor:
         self._v = head.v_c
         return self._hold(head)
 
+    def _undo_spin(self, k: int, t: float, rep: StuckReport, b: Belief) -> Belief:
+        """The report says the body did not move over its evidence: tell a knowledge
+        source that can (the onboard one) to take back the travel odometry counted then.
+        A report at the detector's first look after it kept pushing without a plan
+        (stuck when the blank began, stuck again as soon as it can tell) covers the
+        blank too."""
+        undo = getattr(self.knowledge, "undo_travel", None)
+        if undo is None or not self.settings.undo_travel_when_stuck:
+            return b
+        since = t - rep.evidence
+        pushing = self._pushing_since
+        if pushing is not None and k - int(round(rep.evidence / self.period)) <= self._blank_until:
+            since = min(since, pushing)
+        d = np.asarray(undo(since), dtype=float)
+        if not np.any(d):
+            return b
+        self.belief = b = b.shifted(d)
+        self.travel.update(b.pose.position, b.pose.rotation, 0.0)
+        return b
+
     def _local_settled(self, k: int, ctl: SnakeController) -> bool:
         """An automatic method's local phase is over: past T, each part's d_c has
         changed by less than the settle tolerance over the settle window."""
@@ -388,11 +412,17 @@ class FieldSupervisor:
         info = ctl.last_local
         if not s.end_local_when_settled or s.method == "paper" or info is None:
             return False
-        self._settle.append(info.d_c_parts or (info.d_c,))
-        if k < self._settle_from or len(self._settle) < (self._settle.maxlen or 0):
+        parts = info.d_c_parts or (info.d_c,)
+        buf, m = self._settle, len(parts)
+        buf[self._settle_n % buf.shape[0], :m] = parts
+        self._settle_n += 1
+        if k < self._settle_from or self._settle_n < buf.shape[0]:
             return False
-        d = np.asarray(self._settle, dtype=float)
-        return bool(np.all(np.ptp(d, axis=0) < s.settle_tolerance))
+        hi, lo = self._settle_hi[:m], self._settle_lo[:m]
+        np.max(buf[:, :m], axis=0, out=hi)
+        np.min(buf[:, :m], axis=0, out=lo)
+        np.subtract(hi, lo, out=hi)
+        return float(np.max(hi)) < s.settle_tolerance
 
     def _goal_with_allowance(self, b: Belief) -> float:
         """The goal plus the allowance for drift; for an exact pose (zero σ: the oracle)
@@ -457,7 +487,7 @@ class FieldSupervisor:
         if ctl.mode is Mode.LOCAL:
             ctl.resume_shape_shift()
         self.righting = RightingMotion(self.robot, ctl.psi_cmd, s.righting, self.period)
-        self._suspend_odometry(True)
+        self._hold_position("righting")
         self.state = State.RIGHTING
         self.events.append(Event(t, EventKind.RIGHTING))
         return self._righting_step(k, t, reading, ctl, b)
@@ -478,6 +508,7 @@ class FieldSupervisor:
             self.detector.reset()
             self.state = State.DRIVE
             self._blank_until = k + self._blank_resume
+            self._pushing_since = None  # a new body pose: earlier reports say nothing now
             self.events.append(Event(t, EventKind.RIGHTED))
             return self._hold(HOLD)
         # v_c = 0 on a curve rebuilt (Eq. 17) from the motion's joint targets: the
@@ -485,15 +516,21 @@ class FieldSupervisor:
         ctl.rebuild_curve(q)
         return self._hold(HOLD)
 
-    def _suspend_odometry(self, on: bool, motion: str = "righting") -> None:
+    def _hold_position(self, motion: str) -> None:
         """Tell a knowledge source that can (the onboard one) to hold its position while
         ``motion`` ("righting" or "local") runs."""
         suspend = getattr(self.knowledge, "suspend_odometry", None)
         if suspend is not None:
-            suspend(on, motion)
+            suspend(True, motion)
+
+    def _release_position(self) -> None:
+        """End a hold begun by :meth:`_hold_position`: odometry counts travel again."""
+        suspend = getattr(self.knowledge, "suspend_odometry", None)
+        if suspend is not None:
+            suspend(False)
 
     def _end_righting(self, t: float, righted: bool) -> None:
-        self._suspend_odometry(False)
+        self._release_position()
         mot = self.righting
         rec = self.tipovers[-1]
         rec["righted"] = bool(righted)
@@ -528,6 +565,7 @@ class FieldSupervisor:
             or "location unknown"  # no belly sensors: stuck, not located
         )
         self.events.append(Event(t, EventKind.STUCK, where))
+        b = self._undo_spin(k, t, rep, b)
         prev = self.episodes[-1] if self.episodes else None
         plan = None
         if s.method != "shape-shift":
@@ -548,12 +586,14 @@ class FieldSupervisor:
         self.detector.reset()
         if plan is None:  # keep pushing; look again after one window
             self._blank_until = k + self._blank_window
+            self._pushing_since = t
             return
+        self._pushing_since = None
         plan.start(ctl)
         if s.hold_position_in_local:  # the head is held: odometry would invent travel
-            self._suspend_odometry(True, "local")
+            self._hold_position("local")
         self._local_end = k + self._local_steps
-        self._settle.clear()
+        self._settle_n = 0
         assert ctl.local is not None
         self._settle_from = k + int(round(ctl.local.settings.T / self.period))
         self.state = State.RECOVER

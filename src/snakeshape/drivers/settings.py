@@ -63,6 +63,12 @@ class AutonomySettings:
             fixed ``local_duration``.
         settle_window: see ``end_local_when_settled`` [s].
         settle_tolerance: see ``end_local_when_settled`` [m].
+        undo_travel_when_stuck: a stuck report says the body did not move over the
+            readings it rests on (and, when it comes at the detector's first look
+            after a blank, over the blank): the travel wheel odometry counted then was
+            the wheels' spin, and the pose estimate is put back (knowledge sources
+            that can: the onboard one). Spinning wheels that agree with each other
+            pass the odometry's own slip test.
     """
 
     method: str = "auto"
@@ -82,6 +88,7 @@ class AutonomySettings:
     goal_allowance: float = 0.1
     hold_position_in_local: bool = True
     end_local_when_settled: bool = True
+    undo_travel_when_stuck: bool = True
     settle_window: float = 0.5
     settle_tolerance: float = 0.002
     rule: StuckRule = field(default_factory=StuckRule)

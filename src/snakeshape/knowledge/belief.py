@@ -42,6 +42,13 @@ class Belief(NamedTuple):
     scan_age: float = 0.0
     loads: LoadEstimate | None = None
 
+    def shifted(self, d: np.ndarray) -> Belief:
+        """The same belief with the head, and so the body, moved by ``d`` (3,) [m]."""
+        body = self.body._replace(
+            points=self.body.points + d, wheel_centres=self.body.wheel_centres + d
+        )
+        return self._replace(pose=self.pose._replace(position=self.pose.position + d), body=body)
+
     def belly_forces(self, reading: Reading) -> np.ndarray | None:
         """The force under each link: measured (belly sensors), else estimated, else None."""
         if reading.belly_forces is not None:

@@ -35,6 +35,9 @@ LOCAL_HOLD_SIGMA = 0.05  # [m] σ added once (in quadrature) when local control 
 #   tuning seeds (belly-random 0-29, belly-double-random 0-29): RMS 0.046 m along x,
 #   0.072 m in the plane, median 0.017 m, 90th percentile 0.094 m (docs/estimation.md)
 HOLD_MOTIONS = ("righting", "local")
+TRAVEL_HISTORY_S = 6.0  # [s] positions kept for :meth:`OnboardKnowledge.undo_travel`
+UNDO_SIGMA_FRACTION = 0.3  # σ added (in quadrature) per metre of travel undone: the body
+#   moved somewhere between none and all of it (a uniform spread's 1σ is 0.29 of it)
 
 
 class OnboardKnowledge:
@@ -91,11 +94,17 @@ class OnboardKnowledge:
         self._raise_sigma = 0.0  # σ to add (in quadrature) at the next update
         self.scans_fused = 0
         self.points_fused = 0
+        # (time, x, y, z) of the last TRAVEL_HISTORY_S of estimates: a ring, no allocation
+        self._track = np.full((max(2, int(round(TRAVEL_HISTORY_S / self.period))), 4), np.nan)
+        self._track_n = 0
+        self.undone_m = 0.0  # travel undone over the run (:meth:`undo_travel`) [m]
+        self.undo_count = 0
 
     # ------------------------------------------------------------------ API
     def start(self, reading: Reading) -> Belief:
         pose = self.estimator.update(reading, self.ground)  # the first update: the start pose
         self._poses.append(pose)
+        self._remember(pose)
         body = place_body(self.robot, reading, pose)
         if self.map is not None:  # the robot stands on ground: seed the map under its wheels
             low = wheel_ground_points(self.robot, body).reshape(-1, 3)
@@ -126,6 +135,7 @@ class OnboardKnowledge:
             pose = pose._replace(position=p, position_sigma=np.full(3, sig))
             self.held_periods += 1
         self._poses.append(pose)
+        self._remember(pose)
         t1 = time.perf_counter()
         if self.map is not None:
             self._map_update(reading, pose)
@@ -138,16 +148,18 @@ class OnboardKnowledge:
         age = 0.0 if self.map is None else reading.time - self._last_scan_t
         return Belief(pose, body, self.ground, self.mode, age)
 
-    def suspend_odometry(self, on: bool, motion: str = "righting") -> None:
+    def suspend_odometry(self, on: bool, motion: str | None = None) -> None:
         """Hold the position while a motion that is not driving runs; wheel odometry
         would invent travel.
 
-        ``motion``: ``"righting"`` (the body rolls sideways on its wheels' sides: the
+        ``motion`` (needed to hold, ignored on release; None means righting):
+        ``"righting"`` (the body rolls sideways on its wheels' sides: the
         position σ grows by 0.015 m/s while held) or ``"local"`` (local body shape
         control holds the leading part, so the head stays by the controller's design:
         :data:`LOCAL_HOLD_SIGMA` is added to the σ once, in quadrature, and the σ then
         stays while held, unless the body rolls over).
         """
+        motion = "righting" if motion is None else motion
         if motion not in HOLD_MOTIONS:
             raise SnakeshapeError(f"motion must be one of {list(HOLD_MOTIONS)}, got {motion!r}")
         on = bool(on)
@@ -155,6 +167,48 @@ class OnboardKnowledge:
             self._raise_sigma = LOCAL_HOLD_SIGMA if motion == "local" else 0.0
         self.odometry_suspended = on
         self.hold_motion = motion if on else None
+
+    def undo_travel(self, since: float) -> np.ndarray:
+        """The body did not move since time ``since``: its wheels spun (a stuck report's
+        evidence). Put the position back to the estimate then, keep the attitude, and
+        widen the position σ by :data:`UNDO_SIGMA_FRACTION` of the distance undone (in
+        quadrature). ``since`` older than :data:`TRAVEL_HISTORY_S` is clamped to the
+        oldest position kept. Returns the shift applied to the position (3,) [m]: a
+        belief made before the call moves by it (:meth:`Belief.shifted`).
+        """
+        if not math.isfinite(since):
+            raise SnakeshapeError(f"undo_travel: since must be a finite time, got {since!r}")
+        n = min(self._track_n, len(self._track))
+        if n == 0:
+            return np.zeros(3)
+        ring = self._track
+        oldest = self._track_n % len(ring) if self._track_n >= len(ring) else 0
+        i = oldest
+        for j in range(n):  # the first kept estimate at or after ``since``
+            i = (oldest + j) % len(ring)
+            if ring[i, 0] >= since - 1e-9:
+                break
+        then = ring[i, 1:4]
+        now = self.estimator.estimate()
+        d = then - now.position
+        d[2] = 0.0  # the height follows the map and the wheels, not the odometry's travel
+        dist = float(np.hypot(d[0], d[1]))
+        if dist <= 0.0:
+            return np.zeros(3)
+        sig = math.hypot(float(np.max(now.position_sigma)), UNDO_SIGMA_FRACTION * dist)
+        p = now.position + d
+        self.estimator.reset(p, now.rotation, sig, now.yaw_sigma)
+        self._poses.append(now._replace(position=p, position_sigma=np.full(3, sig)))
+        self._remember(self._poses[-1])
+        self.undone_m += dist
+        self.undo_count += 1
+        return d
+
+    def _remember(self, pose: PoseEstimate) -> None:
+        row = self._track[self._track_n % len(self._track)]
+        row[0] = pose.time
+        row[1:4] = pose.position
+        self._track_n += 1
 
     def summary(self) -> dict[str, object]:
         n = max(self._n, 1)
@@ -166,6 +220,8 @@ class OnboardKnowledge:
             "scans_fused": self.scans_fused,
             "points_fused": self.points_fused,
             "position_held_periods": self.held_periods,
+            "travel_undone_m": self.undone_m,
+            "travel_undone_count": self.undo_count,
         }
 
     # -------------------------------------------------------------- helpers
