@@ -1,6 +1,5 @@
 """A stuck report takes back the travel odometry counted while the wheels spun: over the
-report's evidence, and over the blank before it when the robot pushed on without a plan
-and the detector fired at its first look."""
+report's evidence, nothing before it."""
 
 from __future__ import annotations
 
@@ -45,7 +44,7 @@ def test_a_report_undoes_its_evidence_and_moves_the_belief():
     sup = _sup(know)
     sup._blank_until = 100
     rep = StuckReport(20.0, (), 0.1, 0.5, False, 2.0)
-    b = sup._undo_spin(400, 20.0, rep, _belief())
+    b = sup._undo_spin(20.0, rep, _belief())
     assert know.asked == [pytest.approx(18.0)]  # the report's own 2 s: long after the blank
     assert np.allclose(b.pose.position, [0.38, 0.01, 0.06])
     assert np.allclose(b.body.points - _belief().body.points, BACK)
@@ -53,24 +52,19 @@ def test_a_report_undoes_its_evidence_and_moves_the_belief():
     assert sup.belief is b
 
 
-def test_pushing_on_without_a_plan_is_undone_at_the_next_first_look():
+def test_a_report_after_a_blank_undoes_its_own_evidence_only():
     know = _Knows()
     sup = _sup(know)
+    sup._blank_until = 340  # blanked from 15 s to 17 s (after a resume or no plan)
     rep = StuckReport(17.5, (), 0.3, float("nan"), False, 0.5)  # 0.5 s of evidence
-    sup._blank_until = 340  # blanked from 15 s to 17 s after a report ...
-    sup._undo_spin(350, 17.5, rep, _belief())
-    assert know.asked == [pytest.approx(17.0)]  # ... after a resume: its evidence only
-    sup._pushing_since = 15.0  # ... with no plan: it pushed on, stuck at both ends
-    sup._undo_spin(350, 17.5, rep, _belief())
-    assert know.asked[-1] == pytest.approx(15.0)
-    sup._undo_spin(380, 19.0, rep._replace(time=19.0), _belief())  # not its first look
-    assert know.asked[-1] == pytest.approx(18.5)
+    sup._undo_spin(17.5, rep, _belief())
+    assert know.asked == [pytest.approx(17.0)]  # the blank saw nothing: it is not undone
 
 
 def test_undo_can_be_switched_off_and_needs_a_source_that_can():
     know = _Knows()
     b = _belief()
     rep = StuckReport(20.0, (), 0.1, 0.5, False, 2.0)
-    assert _sup(know, undo_travel_when_stuck=False)._undo_spin(400, 20.0, rep, b) is b
+    assert _sup(know, undo_travel_when_stuck=False)._undo_spin(20.0, rep, b) is b
     assert know.asked == []
-    assert _sup(object())._undo_spin(400, 20.0, rep, b) is b  # the oracle: nothing to undo
+    assert _sup(object())._undo_spin(20.0, rep, b) is b  # the oracle: nothing to undo

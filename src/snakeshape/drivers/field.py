@@ -263,7 +263,6 @@ class FieldSupervisor:
         self.episodes: list[Episode] = []
         self.tried: set[PlanKey] = set()
         self._blank_until = 0
-        self._pushing_since: float | None = None  # pushing on without a plan since [s]
         self._local_end = 0
         self._v = 0.0
         self._cmd: HeadCommand = HOLD
@@ -385,20 +384,13 @@ class FieldSupervisor:
         self._v = head.v_c
         return self._hold(head)
 
-    def _undo_spin(self, k: int, t: float, rep: StuckReport, b: Belief) -> Belief:
+    def _undo_spin(self, t: float, rep: StuckReport, b: Belief) -> Belief:
         """The report says the body did not move over its evidence: tell a knowledge
-        source that can (the onboard one) to take back the travel odometry counted then.
-        A report at the detector's first look after it kept pushing without a plan
-        (stuck when the blank began, stuck again as soon as it can tell) covers the
-        blank too."""
+        source that can (the onboard one) to take back the travel odometry counted then."""
         undo = getattr(self.knowledge, "undo_travel", None)
         if undo is None or not self.settings.undo_travel_when_stuck:
             return b
-        since = t - rep.evidence
-        pushing = self._pushing_since
-        if pushing is not None and k - int(round(rep.evidence / self.period)) <= self._blank_until:
-            since = min(since, pushing)
-        d = np.asarray(undo(since), dtype=float)
+        d = np.asarray(undo(t - rep.evidence), dtype=float)
         if not np.any(d):
             return b
         self.belief = b = b.shifted(d)
@@ -508,7 +500,6 @@ class FieldSupervisor:
             self.detector.reset()
             self.state = State.DRIVE
             self._blank_until = k + self._blank_resume
-            self._pushing_since = None  # a new body pose: earlier reports say nothing now
             self.events.append(Event(t, EventKind.RIGHTED))
             return self._hold(HOLD)
         # v_c = 0 on a curve rebuilt (Eq. 17) from the motion's joint targets: the
@@ -565,7 +556,7 @@ class FieldSupervisor:
             or "location unknown"  # no belly sensors: stuck, not located
         )
         self.events.append(Event(t, EventKind.STUCK, where))
-        b = self._undo_spin(k, t, rep, b)
+        b = self._undo_spin(t, rep, b)
         prev = self.episodes[-1] if self.episodes else None
         plan = None
         if s.method != "shape-shift":
@@ -586,9 +577,7 @@ class FieldSupervisor:
         self.detector.reset()
         if plan is None:  # keep pushing; look again after one window
             self._blank_until = k + self._blank_window
-            self._pushing_since = t
             return
-        self._pushing_since = None
         plan.start(ctl)
         if s.hold_position_in_local:  # the head is held: odometry would invent travel
             self._hold_position("local")

@@ -64,11 +64,10 @@ class AutonomySettings:
         settle_window: see ``end_local_when_settled`` [s].
         settle_tolerance: see ``end_local_when_settled`` [m].
         undo_travel_when_stuck: a stuck report says the body did not move over the
-            readings it rests on (and, when it comes at the detector's first look
-            after a blank, over the blank): the travel wheel odometry counted then was
-            the wheels' spin, and the pose estimate is put back (knowledge sources
-            that can: the onboard one). Spinning wheels that agree with each other
-            pass the odometry's own slip test.
+            readings it rests on (the detector's window): the travel wheel odometry
+            counted then was the wheels' spin, and the pose estimate is put back
+            (knowledge sources that can: the onboard one). Spinning wheels that agree
+            with each other pass the odometry's own slip test.
     """
 
     method: str = "auto"
