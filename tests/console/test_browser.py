@@ -204,8 +204,12 @@ def _field(page, label):
 
 
 def _drive(app, page):
-    page.get_by_role("button", name="Take control").click(force=True)
-    _wait(lambda: app.driver_id is not None, 10, "the page to drive")
+    # generous: with both cores of a 2-core machine busy, the page's first render in
+    # software WebGL took over 30 s
+    take = page.get_by_role("button", name="Take control")
+    take.wait_for(timeout=90_000)
+    take.click(force=True, timeout=90_000)
+    _wait(lambda: app.driver_id is not None, 20, "the page to drive")
 
 
 def test_recovery_fields_keep_what_is_typed_and_block_bad_plans(console):
@@ -250,9 +254,10 @@ def test_keys_and_status_reach_across_the_page_in_time(console):
     measured while the scene streams (medians printed). The browser's own redraw in
     software WebGL (swiftshader, no GPU) holds its key events and DOM updates back: on
     a 2-core machine key to command measured 0.5-1.2 s with the scene streaming and
-    0.2-0.8 s with it static, state to page 0.6-1.4 s and about 0.1 s. The bounds here
-    (3 s) catch a page that falls seconds behind; the goals of a page with a GPU
-    (0.2 s, 0.5 s) cannot be measured on this machine."""
+    0.2-0.8 s with it static, state to page 0.6-1.4 s and about 0.1 s (3.8 s with both
+    cores busy with other work). The bounds here (5 s) catch a page that falls many
+    seconds behind; the goals of a page with a GPU (0.2 s, 0.5 s) cannot be measured
+    on this machine."""
     app, session, browser = console
     page = browser.new_page(viewport={"width": 1400, "height": 860})
     page.goto(app.url)
@@ -269,11 +274,11 @@ def test_keys_and_status_reach_across_the_page_in_time(console):
     for cmd, word in ((Pause(), "paused"), (Run(), "running")) * 2:
         session.send(cmd)
         _wait(lambda word=word: session.status.paused == (word == "paused"), 5, word)
-        shown.append(_wait(lambda word=word: page.get_by_text(f"· {word}").count() > 0, 10,
+        shown.append(_wait(lambda word=word: page.get_by_text(f"· {word}").count() > 0, 20,
                            f"'{word}' on the page"))  # fmt: skip
     key_ms, page_ms = 1e3 * sorted(delays)[2], 1e3 * sorted(shown)[1]
     print(f"key to command: median {key_ms:.0f} ms; state to page: median {page_ms:.0f} ms")
-    assert key_ms < 3000.0 and page_ms < 3000.0
+    assert key_ms < 5000.0 and page_ms < 5000.0
     session.send(SetHead(HOLD))
     page.close()
 
