@@ -2,7 +2,7 @@
 (tuning seeds only).
 
 Runs belly-random and belly-double-random on tuning seeds 0-29 (the scenarios'
-defaults: onboard knowledge, automatic planning, no belly sensors) and records every
+defaults: onboard knowledge, automatic planning, belly sensors on) and records every
 time the field supervisor took back travel at a stuck report
 (``OnboardKnowledge.undo_travel``): the distance undone and the head's true
 displacement over the same span. ``snakeshape.knowledge.onboard.UNDO_SIGMA_FRACTION``
