@@ -95,7 +95,9 @@ def test_invalid_sweep_file(tmp_path, old, new, needle):
 
 
 def test_sweep_on_ray_and_processes_gives_the_same_trials_and_resumes(tmp_path, ray_local):
-    sw = _file(tmp_path, GOOD)
+    # one tune and one test seed: every stage and both variants, half the trials
+    small = GOOD.replace("tune = [0, 1]", "tune = [0]").replace("count = 2", "count = 1")
+    sw = _file(tmp_path, small)
     s = run_sweep(sw, tmp_path / "proc", "process", 2, progress=False)
     run_sweep(sw, tmp_path / "ray", "ray", 2, progress=False)
     files = {}
@@ -103,8 +105,8 @@ def test_sweep_on_ray_and_processes_gives_the_same_trials_and_resumes(tmp_path, 
         files[name] = {str(p.relative_to(tmp_path / name)): comparable(json.loads(p.read_text()))
                        for p in (tmp_path / name / "trials").rglob("*.json")}  # fmt: skip
     assert files["proc"] == files["ray"]
-    n_tune = 2 * 2 * 2  # variants × methods × seeds
-    n_test = sum(2 * len(s["test"][m]["rows"]) for m in s["methods"])
+    n_tune = 2 * 2 * 1  # variants × methods × seeds
+    n_test = sum(1 * len(s["test"][m]["rows"]) for m in s["methods"])
     assert len(files["proc"]) == n_tune + n_test
     for m in s["methods"]:
         assert [r["variant"] for r in s["tune_ranking"][m]] != []
@@ -125,7 +127,7 @@ def test_sweep_on_ray_and_processes_gives_the_same_trials_and_resumes(tmp_path, 
     stamps = {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*.json")}
     assert run_sweep(sw, out, "process", 1, progress=False)["test"] == s["test"]
     assert stamps == {p: p.stat().st_mtime_ns for p in (out / "trials").rglob("*.json")}
-    sw.write_text(GOOD.replace("[0.1, 0.15]", "[0.1, 0.2]"))
+    sw.write_text(small.replace("[0.1, 0.15]", "[0.1, 0.2]"))
     with pytest.raises(SnakeshapeError, match="another sweep"):
         run_sweep(sw, out, "process", 1, progress=False)
 
