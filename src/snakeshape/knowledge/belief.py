@@ -44,10 +44,8 @@ class Belief(NamedTuple):
 
     def shifted(self, d: np.ndarray) -> Belief:
         """The same belief with the head, and so the body, moved by ``d`` (3,) [m]."""
-        body = self.body._replace(
-            points=self.body.points + d, wheel_centres=self.body.wheel_centres + d
-        )
-        return self._replace(pose=self.pose._replace(position=self.pose.position + d), body=body)
+        pose = self.pose._replace(position=self.pose.position + d)
+        return self._replace(pose=pose, body=shift_body(self.body, d))
 
     def belly_forces(self, reading: Reading) -> np.ndarray | None:
         """The force under each link: measured (belly sensors), else estimated, else None."""
@@ -73,6 +71,12 @@ class KnowledgeSource(Protocol):
     def summary(self) -> dict[str, object]:
         """JSON-able figures of the source (e.g. its cost per period) for ``metrics.json``."""
         ...
+
+
+def shift_body(body: BodyPose, d: np.ndarray) -> BodyPose:
+    """``body`` translated by ``d`` (3,) [m]: FK moves with the head point, so a moved
+    head needs no new FK."""
+    return body._replace(points=body.points + d, wheel_centres=body.wheel_centres + d)
 
 
 def place_body(robot: RobotParams, reading: Reading, pose: PoseEstimate) -> BodyPose:

@@ -21,7 +21,7 @@ from snakeshape.estimation.odometry import EstimatorSettings, PoseEstimator
 from snakeshape.estimation.pose import PoseEstimate
 from snakeshape.interface import Reading
 from snakeshape.kinematics.robot import RobotParams
-from snakeshape.knowledge.belief import Belief, place_body
+from snakeshape.knowledge.belief import Belief, place_body, shift_body
 from snakeshape.mapping.elevation import ElevationMap, MapSettings
 from snakeshape.mapping.heightmap import FlatGround, HeightMap
 
@@ -130,8 +130,7 @@ class OnboardKnowledge:
                 sig += _HELD_DRIFT * self.period
             self._raise_sigma = 0.0
             self.estimator.reset(p, pose.rotation, sig, pose.yaw_sigma)
-            d = p - pose.position  # FK moves with the head point: shift, do not recompute
-            body = body._replace(points=body.points + d, wheel_centres=body.wheel_centres + d)
+            body = shift_body(body, p - pose.position)
             pose = pose._replace(position=p, position_sigma=np.full(3, sig))
             self.held_periods += 1
         self._poses.append(pose)
