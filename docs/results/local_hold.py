@@ -11,10 +11,8 @@ Run: ``python docs/results/local_hold.py [--seeds 30] [--workers 2]``
 
 from __future__ import annotations
 
-import argparse
-from multiprocessing import Pool
-
 import numpy as np
+from _runs import arguments, pooled
 
 
 def phases(job: tuple[str, int]) -> list[tuple[float, float]]:
@@ -42,13 +40,9 @@ def phases(job: tuple[str, int]) -> list[tuple[float, float]]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=30)
-    ap.add_argument("--workers", type=int, default=2)
-    a = ap.parse_args()
+    a = arguments(__doc__).parse_args()
     jobs = [(name, s) for name in ("belly-random", "belly-double-random") for s in range(a.seeds)]
-    with Pool(a.workers) as pool:
-        found = [p for ps in pool.map(phases, jobs, chunksize=1) for p in ps]
+    found = [p for ps in pooled(phases, jobs, a.workers) for p in ps]
     dx = np.array([p[0] for p in found])
     d = np.array([p[1] for p in found])
     print(f"{len(found)} local phases on seeds 0-{a.seeds - 1}")

@@ -13,10 +13,8 @@ Run: ``python docs/results/undo_spin.py [--seeds 30] [--workers 2]``
 
 from __future__ import annotations
 
-import argparse
-from multiprocessing import Pool
-
 import numpy as np
+from _runs import arguments, pooled
 
 
 def spans(job: tuple[str, int]) -> list[tuple[float, float]]:
@@ -54,13 +52,9 @@ def spans(job: tuple[str, int]) -> list[tuple[float, float]]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=30)
-    ap.add_argument("--workers", type=int, default=2)
-    a = ap.parse_args()
+    a = arguments(__doc__).parse_args()
     jobs = [(name, s) for name in ("belly-random", "belly-double-random") for s in range(a.seeds)]
-    with Pool(a.workers, maxtasksperchild=1) as pool:
-        found = [p for ps in pool.map(spans, jobs, chunksize=1) for p in ps]
+    found = [p for ps in pooled(spans, jobs, a.workers) for p in ps]
     if not found:
         print("no travel was undone")
         return

@@ -1,0 +1,23 @@
+"""Shared scaffold of the measurement scripts here: seeds and workers from the command
+line, one field run per job in a process pool."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from multiprocessing import Pool
+from typing import Any
+
+
+def arguments(doc: str, seeds: int = 30) -> argparse.ArgumentParser:
+    """A parser with ``--seeds`` (tuning seeds 0..N-1) and ``--workers``."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=seeds)
+    ap.add_argument("--workers", type=int, default=2)
+    return ap
+
+
+def pooled(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int) -> list[Any]:
+    """``fn`` over ``jobs`` in ``workers`` processes (a fresh one per job), in order."""
+    with Pool(workers, maxtasksperchild=1) as pool:
+        return pool.map(fn, jobs, chunksize=1)
