@@ -5,8 +5,9 @@ defaults) on tuning seeds 0..N-1 and, at the period the true tail first passes t
 goal, compares the believed tail (FK of the measured joints at the estimated head
 pose) with the true one: the error ``e``, the estimate's position σ and the distance
 the robot believes it drove ``d``. The stop needs ``believed tail > goal +
-goal_allowance·d + 2σ``; printed: outcomes, the quantiles of ``(e - 2σ)/d`` and, for
-each allowance fraction, the share of crossings it covers. ``--trace SEED``: one run
+goal_allowance·d + 2σ``; printed: outcomes, the quantiles of ``(e - 2σ)/d``, how
+``e`` compares with σ (is the estimate's σ calibrated?) and, for each allowance
+fraction, the share of crossings it covers. ``--trace SEED``: one run
 second by second (true and believed head x, the estimated belly share, the wheels'
 traction ratio and the statics' residual that the stuck detector reads).
 
@@ -107,6 +108,9 @@ def main() -> None:
     print(f"at the crossing: 2σ median {np.median(two):.3f} m (10-90 %: "
           f"{np.quantile(two, 0.1):.3f}-{np.quantile(two, 0.9):.3f}), believed distance "
           f"median {np.median(d):.2f} m")  # fmt: skip
+    z = np.array([r["e"] / max(r["sigma"], 1e-9) for r in runs if "e" in r])
+    print(f"e/σ at the crossing: median {np.median(z):+.2f}, RMS {np.sqrt(np.mean(z**2)):.2f}, "
+          f"|e| ≤ 2σ in {np.mean(np.abs(z) <= 2):.0%}, e > 2σ in {np.mean(z > 2):.0%}")  # fmt: skip
     for frac in (0.0, 0.025, 0.05, 0.075, 0.1):
         print(f"goal_allowance {frac}: covers {np.mean(f <= frac):.0%} of them")
 

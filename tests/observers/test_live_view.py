@@ -80,10 +80,16 @@ def test_the_live_view_streams_what_the_log_holds(tmp_path) -> None:
     view = LiveView(ROBOT, port=0)
     assert view.url.startswith("ws://") and "token" not in view.url
     viewer = Viewer(view.url)
+    # the server applies the subscriptions on its own thread: wait until every channel
+    # has the viewer (a fixed pause lost the first messages on a loaded machine)
+    deadline = time.monotonic() + 20
+    while not all(ch.has_sinks() for ch in view._channels.values()):
+        assert time.monotonic() < deadline, "the viewer's subscriptions never arrived"
+        time.sleep(0.05)
     log = McapLog(tmp_path, ROBOT)
     run_loop(FakeRobot(scan_every=3), SnakeController(ROBOT, PERIOD), FakeDriver(30),
              [log, view])  # fmt: skip
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30
     while sum(t == "/joint_states" for t, _, _ in viewer.messages) < 30:
         assert time.monotonic() < deadline, len(viewer.messages)
         time.sleep(0.05)

@@ -46,9 +46,7 @@ class AutonomySettings:
         goal_allowance: the robot drives on until its believed tail is past the goal by
             this fraction of the distance it believes it drove, plus twice the pose
             estimate's σ along x (wheel odometry over-reads when wheels slip; a robot that
-            stops where it believes the goal is stops short) [-]. 0.06: the 95th
-            percentile of the over-read beyond 2σ, as a share of the distance, when the
-            true tail crossed on belly-double-random tuning seeds (5.2 %, rounded up).
+            stops where it believes the goal is stops short) [-].
         calibration_time: the robot stands still this long at the start, so the pose
             estimator learns the gyro's bias (a gyro is calibrated at rest) [s]; 0: none.
         hold_position_in_local: local body shape control holds the leading part (the
@@ -86,7 +84,7 @@ class AutonomySettings:
     wheel_contact_tolerance: float = 0.012
     belly_contact_force: float = 0.5
     calibration_time: float = 2.0
-    goal_allowance: float = 0.06
+    goal_allowance: float = 0.1
     hold_position_in_local: bool = True
     end_local_when_settled: bool = True
     undo_travel_when_stuck: bool = True
