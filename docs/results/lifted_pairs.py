@@ -44,8 +44,7 @@ class _Pairs:
         self.air.extend(np.abs(trq[~touch]).tolist())
         self.touch.extend(np.abs(trq[touch]).tolist())
         L = b.loads
-        carried = L.belly_load + float(np.sum(L.wheels))
-        share = L.belly_load / carried if carried > 1e-9 else float("nan")
+        share = L.belly_share
         missed = [
             (j + 1, float(trq[j])) for j in range(len(trq)) if touch[j] and not L.grounded[j + 1]
         ]

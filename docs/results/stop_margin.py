@@ -46,8 +46,7 @@ class _Belief:
         L = b.loads
         share = tr = res = math.nan
         if L is not None:
-            carried = L.belly_load + float(np.sum(L.wheels))
-            share = L.belly_load / carried if carried > 1e-9 else math.nan
+            share = L.belly_share
             tr, res = float(L.traction_ratio), float(L.residual)
         self.rows[k] = (float(tail[0]), float(b.pose.position_sigma[0]),
                         float(driver.travel.distance), float(b.pose.position[0]),

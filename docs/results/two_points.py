@@ -2,7 +2,8 @@
 points at once"): per method, the fields crossed, the failures whose tail was truly past
 the goal at the end (the twin's truth, for evaluation only), the runs with a recovery of
 several parts, the runs with an episode of two located stuck points, the "stopped short"
-failures that met "no feasible plan"; then every pair of methods on the same seeds (exact
+failures that met "no feasible plan", the median recovery (``recover`` to ``resume``);
+then every pair of methods on the same seeds (exact
 McNemar test, Newcombe interval of the difference).
 
     python docs/results/two_points.py out/belly-double-heldout
@@ -19,6 +20,7 @@ import csv
 import json
 from itertools import combinations
 from pathlib import Path
+from statistics import median
 
 from snakeshape.experiments.stats import paired_comparison
 
@@ -39,6 +41,19 @@ def _line(a: str, b: str, r: dict) -> str:
             f"{100 * r['difference']:+.0f} points ({100 * r['difference_low']:+.0f} to "
             f"{100 * r['difference_high']:+.0f}), only first / only second "
             f"{r['only_first']} / {r['only_second']}, McNemar p = {r['p_value']:.2g}")  # fmt: skip
+
+
+def recovery_seconds(trial: dict) -> list[float]:
+    """How long each recovery of a trial lasted: its ``recover`` event to the next
+    ``resume`` [s]."""
+    out, began = [], None
+    for e in trial["events"]:
+        if e["kind"] == "recover":
+            began = e["t"]
+        elif e["kind"] == "resume" and began is not None:
+            out.append(e["t"] - began)
+            began = None
+    return out
 
 
 def main() -> None:
@@ -63,6 +78,9 @@ def main() -> None:
               f"{past} with the tail truly past the goal; {multi} runs with a recovery of "
               f"several parts; {two} with an episode of two located stuck points; "
               f"{plans}")  # fmt: skip
+        durations = [t for d in runs for t in recovery_seconds(d)]
+        if durations:
+            print(f"  {len(durations)} recoveries, a median {median(durations):.1f} s")
     for x, y in combinations(methods, 2):
         print(_line(x, y, paired_comparison(crossed[x], crossed[y])))
     if a.against is not None:

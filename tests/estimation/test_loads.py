@@ -29,6 +29,16 @@ def test_a_straight_body_on_flat_ground_rests_on_its_wheels() -> None:
     assert float(np.sum(loads.wheels)) == pytest.approx(est.weight, rel=0.05)
 
 
+def test_the_belly_share_is_the_links_part_of_what_the_supports_carry() -> None:
+    from snakeshape.estimation.loads import LoadEstimate
+
+    n = ROBOT.n_wheels
+    loads = LoadEstimate(np.full(2 * n, 1.0), np.full(n + 1, 3.0), np.ones(n + 1, bool), 0.5, 1.0)
+    assert loads.belly_share == pytest.approx(2 * n / (2 * n + 3 * (n + 1)))
+    none = loads._replace(belly=np.zeros(2 * n), wheels=np.zeros(n + 1))
+    assert np.isnan(none.belly_share)
+
+
 mujoco = pytest.importorskip("mujoco")
 
 

@@ -83,7 +83,7 @@ def test_the_live_view_streams_what_the_log_holds(tmp_path) -> None:
     # the server applies the subscriptions on its own thread: wait until every channel
     # has the viewer (a fixed pause lost the first messages on a loaded machine)
     deadline = time.monotonic() + 20
-    while not all(ch.has_sinks() for ch in view._channels.values()):
+    while not view.subscribed:
         assert time.monotonic() < deadline, "the viewer's subscriptions never arrived"
         time.sleep(0.05)
     log = McapLog(tmp_path, ROBOT)

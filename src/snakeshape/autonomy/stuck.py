@@ -165,8 +165,7 @@ class StuckDetector:
         if self._belly is None:
             self._belly = np.zeros((self._ns, len(loads.belly)))
         i = self._k % self._ns
-        carried = loads.belly_load + float(np.sum(loads.wheels))
-        self._share[i] = loads.belly_load / carried if carried > 1e-9 else np.nan
+        self._share[i] = loads.belly_share
         tr = loads.traction_ratio
         self._slip[i] = tr if math.isfinite(tr) else 1.0  # no wheel carries load: no grip
         self._res[i] = loads.residual

@@ -127,6 +127,13 @@ class LoadEstimate(NamedTuple):
         """Total force under the links [N]."""
         return float(np.sum(self.belly))
 
+    @property
+    def belly_share(self) -> float:
+        """The share of the supported weight the links' undersides carry (NaN when
+        nothing carries load): the high-centring test's statistic."""
+        carried = self.belly_load + float(np.sum(self.wheels))
+        return self.belly_load / carried if carried > 1e-9 else math.nan
+
 
 class LoadEstimator:
     """Estimates contact loads for one robot (arrays sized once; see module doc)."""

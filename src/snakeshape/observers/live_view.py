@@ -87,6 +87,12 @@ class LiveView(RosTopics):
             return self.gate.url(scheme="ws")
         return f"ws://localhost:{self.server.port}"
 
+    @property
+    def subscribed(self) -> bool:
+        """Whether a viewer has subscribed to every topic (messages logged before that
+        reach nobody)."""
+        return all(ch.has_sinks() for ch in self._channels.values())
+
     def start(self, robot: RobotInterface, controller: SnakeController, reading: Reading) -> None:
         super().start(robot, controller, reading)
         self._writer = self._channels  # messages flow from now on
