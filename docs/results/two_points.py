@@ -48,9 +48,9 @@ def recovery_seconds(trial: dict) -> list[float]:
     ``resume`` [s]."""
     out, began = [], None
     for e in trial["events"]:
-        if e["kind"] == "recover":
+        if e.get("kind") == "recover":
             began = e["t"]
-        elif e["kind"] == "resume" and began is not None:
+        elif e.get("kind") == "resume" and began is not None:
             out.append(e["t"] - began)
             began = None
     return out
