@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -62,3 +64,18 @@ def test_paper_plan(robot):
     assert (p.part.front_wheel, p.part.rear_wheel) == (4, 8)
     assert paper_plan(robot, StuckPoint(8, 9, (17,), 40.0)) is None
     assert paper_plan(robot, StuckPoint(0, 1, (1,), 40.0)) is None
+
+
+def test_durations_keep_the_shortest_passing_trajectory(robot):
+    """Each candidate is previewed at the listed T, shortest first; a T so short that the
+    servos' speed limit scales the motion (``excessive_input``) falls back to a longer one."""
+    pt = StuckPoint(4, 5, (9, 10), 40.0)
+    one = PlannerSettings(spans=(4,), heights=(0.25,), max_candidates=1)
+    fast = plan_recovery(robot, np.zeros(17), [pt], replace(one, durations=(10.0, 5.0)))[0]
+    assert fast.passed and fast.settings.T == 5.0 and "T = 5 s" in fast.describe()
+    slow = plan_recovery(robot, np.zeros(17), [pt], replace(one, durations=(0.5, 10.0)))[0]
+    assert slow.passed and slow.settings.T == 10.0
+    hurried = plan_recovery(robot, np.zeros(17), [pt], replace(one, durations=(0.5,)))[0]
+    assert not hurried.passed and "excessive_input" in hurried.flags
+    with pytest.raises(SnakeshapeError):
+        PlannerSettings(durations=(5.0, float("nan")))

@@ -65,6 +65,9 @@ class PlannerSettings:
     terrain_check: bool = True  # flag plans that press the body outside the arch into the ground
     multi_part: bool = True  # several disjoint parts where no single arch passes
     max_multi_candidates: int = 8
+    #: target-trajectory durations T [s] (Eq. 15) tried per candidate, shortest first:
+    #: the first whose preview passes is kept; () tries ``base.T`` only
+    durations: tuple[float, ...] = ()
     base: LocalSettings = field(default_factory=LocalSettings)
 
     def __post_init__(self) -> None:
@@ -81,6 +84,9 @@ class PlannerSettings:
             raise SnakeshapeError(
                 f"max_multi_candidates must be ≥ 0, got {self.max_multi_candidates}"
             )
+        if any(not (d > 0 and np.isfinite(d)) for d in self.durations):
+            raise SnakeshapeError(f"durations must be finite and > 0 s, got {self.durations}")
+        object.__setattr__(self, "durations", tuple(sorted(float(d) for d in self.durations)))
 
 
 class Verdict(enum.StrEnum):
@@ -180,7 +186,8 @@ class RecoveryPlan:
 
     def describe(self) -> str:
         pts = "; ".join(f"({t[0]:.2f}, {t[1]:.2f}, {t[2]:.2f})" for t in self.targets)
-        return f"wheels {self.wheels}, p_st = {pts}, lift {self.clearance:.3f} m"
+        return (f"wheels {self.wheels}, p_st = {pts}, T = {self.settings.T:g} s, "
+                f"lift {self.clearance:.3f} m")  # fmt: skip
 
 
 def stuck_joint(point: StuckPoint) -> int:
@@ -286,6 +293,30 @@ def evaluate_plan(
                         tuple(flags), key, tuple(more))  # fmt: skip
 
 
+def _fastest_plan(
+    robot: RobotParams,
+    psi: np.ndarray,
+    part: DeformingPart,
+    ls: LocalSettings,
+    points: Sequence[StuckPoint],
+    s: PlannerSettings,
+    support: SupportCheck | None,
+    key: PlanKey,
+    more: Sequence[tuple[DeformingPart, Point]] = (),
+    terrain: TerrainCheck | None = None,
+) -> RecoveryPlan:
+    """:func:`evaluate_plan` at each of ``s.durations`` (shortest first) until one passes;
+    the longest's verdict when none does (``ls.T`` alone when there are none)."""
+    plan = None
+    for T in s.durations or (ls.T,):
+        plan = evaluate_plan(robot, psi, part, replace(ls, T=T), points, s.min_clearance,
+                             support, key, more, terrain)  # fmt: skip
+        if plan.passed:
+            break
+    assert plan is not None
+    return plan
+
+
 def plan_recovery(
     robot: RobotParams,
     psi: np.ndarray,
@@ -343,8 +374,8 @@ def plan_recovery(
                 ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
                 # keyed by the candidate's height, as ``exclude`` is (the target's z
                 # differs from it where the lift is not along Σ_base z)
-                plans.append(evaluate_plan(robot, psi, part, ls, points, s.min_clearance, chk,
-                                           key, terrain=ter))  # fmt: skip
+                plans.append(_fastest_plan(robot, psi, part, ls, points, s, chk, key,
+                                           terrain=ter))  # fmt: skip
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
     # fields in the step-field study: other spans tipped the robot over.)
@@ -443,8 +474,8 @@ def multi_part_plans(
                     more = [(q, (x, 0.0, float(h))) for q, x in zip(parts[1:], xs, strict=True)]
                     ls = replace(s.base, target_point=(0.5 * chord, 0.0, float(h)),
                                  extra_targets=())  # fmt: skip
-                    plans.append(evaluate_plan(robot, psi, first, ls, points, s.min_clearance,
-                                               chk, key, more, ter))  # fmt: skip
+                    plans.append(_fastest_plan(robot, psi, first, ls, points, s, chk, key,
+                                               more, ter))  # fmt: skip
     plans.sort(key=lambda p: not p.passed)
     return plans
 

@@ -296,6 +296,7 @@ BOUNDS: dict[str, Bound] = {
     "PlannerSettings.min_support_margin": _b(-1.0, 1.0, "m"),
     "PlannerSettings.end_wheel_reach": _b(0.0, 1.0, "m"),
     "PlannerSettings.max_multi_candidates": _b(0, 1000),
+    "PlannerSettings.durations": _b(0.5, 600.0, "s", max_items=10),
     "OperatorSettings.speed": _b(1e-4, 2.0, "m/s"),
     "OperatorSettings.lookahead": _b(1e-3, 10.0, "m"),
     "OperatorSettings.clearance": _b(0.0, 1.0, "m"),
