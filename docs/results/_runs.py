@@ -21,3 +21,14 @@ def pooled(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int) -> list[
     """``fn`` over ``jobs`` in ``workers`` processes (a fresh one per job), in order."""
     with Pool(workers, maxtasksperchild=1) as pool:
         return pool.map(fn, jobs, chunksize=1)
+
+
+class Recorder:
+    """Base of the scripts' observers: ``rows`` keyed by period; start and close do nothing."""
+
+    def __init__(self) -> None:
+        self.rows: dict[int, tuple[float, ...]] = {}
+
+    def start(self, robot: object, controller: object, reading: object) -> None: ...
+
+    def close(self, error: str | None) -> None: ...

@@ -21,22 +21,15 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from _runs import arguments, pooled
+from _runs import Recorder, arguments, pooled
 
 WINDOW_S = 1.0
 SPIN = 0.25  # a window is "spin" when the true travel is below this fraction of the believed
 BINS = (0.0, 0.2, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.01)
 
 
-class _Windows:
+class _Windows(Recorder):
     """Observer: per period the believed head x, the loads' statistics, driving or not."""
-
-    def __init__(self) -> None:
-        self.rows: dict[int, tuple[float, ...]] = {}
-
-    def start(self, robot: object, controller: object, reading: object) -> None: ...
-
-    def close(self, error: str | None) -> None: ...
 
     def record(self, k: int, reading, cmd, head, driver) -> None:  # type: ignore[no-untyped-def]
         b = getattr(driver, "belief", None)
@@ -103,8 +96,10 @@ def main() -> None:
     for name, v in (("traction ratio", tr), ("residual", res)):
         s, o = v[hi_share & spin], v[hi_share & ~spin]
         if len(s) and len(o):
-            print(f"share ≥ 0.6, {name}: spin median {np.nanmedian(s):.2f} "
-                  f"(n = {len(s)}), moving median {np.nanmedian(o):.2f} (n = {len(o)})")
+            print(
+                f"share ≥ 0.6, {name}: spin median {np.nanmedian(s):.2f} "
+                f"(n = {len(s)}), moving median {np.nanmedian(o):.2f} (n = {len(o)})"
+            )
 
 
 if __name__ == "__main__":

@@ -21,18 +21,11 @@ import math
 from collections import Counter
 
 import numpy as np
-from _runs import arguments, pooled
+from _runs import Recorder, arguments, pooled
 
 
-class _Belief:
+class _Belief(Recorder):
     """Observer: per period the believed tail x, σ, the believed distance and loads."""
-
-    def __init__(self) -> None:
-        self.rows: dict[int, tuple[float, ...]] = {}
-
-    def start(self, robot: object, controller: object, reading: object) -> None: ...
-
-    def close(self, error: str | None) -> None: ...
 
     def record(self, k: int, reading, cmd, head, driver) -> None:  # type: ignore[no-untyped-def]
         from snakeshape.kinematics.robot import forward_kinematics
