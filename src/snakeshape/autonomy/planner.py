@@ -67,8 +67,8 @@ class PlannerSettings:
     max_multi_candidates: int = 8
     #: target-trajectory durations T [s] (Eq. 15) tried per candidate, shortest first:
     #: the first whose preview passes is kept; () tries ``base.T`` only (the paper's
-    #: setting keeps ``base.T``, 10 s). Tuning seeds: docs/stepfield.md
-    durations: tuple[float, ...] = (5.0, 7.5, 10.0)
+    #: setting always keeps ``base.T``). Measured: docs/stepfield.md, "Shorter recoveries"
+    durations: tuple[float, ...] = ()
     base: LocalSettings = field(default_factory=LocalSettings)
 
     def __post_init__(self) -> None:
