@@ -9,7 +9,8 @@ prints, per state, the candidates previewed
 and the wall time, then the median as ``N ms per event``. Beside it: one bare
 preview's kernels (the compiled local-control rollout over T and the support margins
 sampled along it) and that bound times the candidates, the floor planning could
-reach. Interleaved repeats, median of each. Run: ``python benchmarks/bench_planner.py``.
+reach. Then the ``durations`` option against the default, state by state, as a ratio.
+Interleaved repeats, median of each. Run: ``python benchmarks/bench_planner.py``.
 """
 
 from __future__ import annotations
@@ -108,6 +109,18 @@ def main() -> None:
         with_terrain.append(median_seconds(lambda args=args: choose_plan(*args)))
     print(f"{np.median(with_terrain) * 1e3:.0f} ms per event with the whole-body check "
           f"(median; max {np.max(with_terrain) * 1e3:.0f} ms)")  # fmt: skip
+    # the durations option: each candidate previewed at 5, 7.5 and 10 s until one passes,
+    # beside the default (10 s only), state by state
+    fast = replace(pl, durations=(5.0, 7.5, 10.0))
+    ratios = []
+    for s in states:
+        base = (robot, s["psi"], s["points"], pl, s["tried"], s["up"], s["support"])
+        opt = (robot, s["psi"], s["points"], fast, s["tried"], s["up"], s["support"])
+        t0 = median_seconds(lambda args=base: choose_plan(*args))
+        t1 = median_seconds(lambda args=opt: choose_plan(*args))
+        ratios.append(t1 / max(t0, 1e-9))
+    print(f"durations 5, 7.5, 10 s against 10 s only: ×{np.median(ratios):.2f} per event "
+          f"(median; range ×{np.min(ratios):.2f}-×{np.max(ratios):.2f})")  # fmt: skip
     # several parts at once: the law runs in numpy (one candidate of two parts)
     p1, p2 = DeformingPart(robot, 1, 4), DeformingPart(robot, 5, 8)
     straight = np.zeros(robot.n_joints)
