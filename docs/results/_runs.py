@@ -17,6 +17,30 @@ def arguments(doc: str, seeds: int = 30) -> argparse.ArgumentParser:
     return ap
 
 
+def field_arguments(doc: str, seeds: int, family: str = "belly-random") -> argparse.ArgumentParser:
+    """:func:`arguments` with ``--family`` and ``--belly-sensors`` (default off)."""
+    ap = arguments(doc, seeds)
+    ap.add_argument("--family", default=family)
+    ap.add_argument("--belly-sensors", choices=("on", "off"), default="off")
+    return ap
+
+
+def field_jobs(a: argparse.Namespace) -> list[tuple[str, bool, int]]:
+    """(family, belly sensors, seed) per tuning seed of :func:`field_arguments`' answer."""
+    return [(a.family, a.belly_sensors == "on", s) for s in range(a.seeds)]
+
+
+def seeded_field(family: str, seed: int, belly: bool) -> Any:
+    """The field scenario ``family`` at ``seed``, with or without belly sensors."""
+    from dataclasses import replace
+
+    from snakeshape.experiments.scenario import load_scenario
+    from snakeshape.experiments.seeding import field_scenario
+
+    sc = field_scenario(load_scenario(family), seed)
+    return replace(sc, robot=replace(sc.robot, belly_sensors=belly))
+
+
 def pooled(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int) -> list[Any]:
     """``fn`` over ``jobs`` in ``workers`` processes (a fresh one per job), in order."""
     with Pool(workers, maxtasksperchild=1) as pool:

@@ -14,10 +14,8 @@ Run: ``python docs/results/lifted_pairs.py [--seeds 12] [--workers 2] [--torque 
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
-from _runs import arguments, pooled
+from _runs import arguments, pooled, seeded_field
 
 
 class _Pairs:
@@ -53,12 +51,9 @@ class _Pairs:
 
 def run(seed: int) -> dict:
     from snakeshape.experiments.runner import run_scenario
-    from snakeshape.experiments.scenario import load_scenario
-    from snakeshape.experiments.seeding import field_scenario
     from snakeshape.observers.stuck_labels import StuckEvaluation
 
-    sc = field_scenario(load_scenario("belly-random"), seed)
-    sc = dataclasses.replace(sc, robot=dataclasses.replace(sc.robot, belly_sensors=False))
+    sc = seeded_field("belly-random", seed, False)
     obs, ev = _Pairs(), StuckEvaluation(sc.period)
     run_scenario(sc, None, video=False, method="auto", extra_observers=(obs, ev))
     alarms = []

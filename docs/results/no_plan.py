@@ -16,17 +16,14 @@ Run: ``python docs/results/no_plan.py [--family belly-random] [--belly-sensors o
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import replace
 
-from _runs import arguments, pooled
+from _runs import field_arguments, field_jobs, pooled, seeded_field
 
 
 def run(job: tuple[str, bool, int]) -> dict:
     import snakeshape.autonomy.planner as planner
     import snakeshape.drivers.field as field
     from snakeshape.experiments.runner import run_scenario
-    from snakeshape.experiments.scenario import load_scenario
-    from snakeshape.experiments.seeding import field_scenario
 
     family, belly, seed = job
     events: list[dict] = []
@@ -57,8 +54,7 @@ def run(job: tuple[str, bool, int]) -> dict:
         return plan
 
     planner.evaluate_plan, planner.preview, field.choose_plan = evaluate, preview, choose
-    sc = field_scenario(load_scenario(family), seed)
-    sc = replace(sc, robot=replace(sc.robot, belly_sensors=belly))
+    sc = seeded_field(family, seed, belly)
     r = run_scenario(sc, None, video=False, method="auto", knowledge="onboard")
     m = r.metrics
     return {"seed": seed, "outcome": m.outcome.value, "events": events,
@@ -66,11 +62,8 @@ def run(job: tuple[str, bool, int]) -> dict:
 
 
 def main() -> None:
-    ap = arguments(__doc__, seeds=50)
-    ap.add_argument("--family", default="belly-random")
-    ap.add_argument("--belly-sensors", choices=("on", "off"), default="off")
-    a = ap.parse_args()
-    jobs = [(a.family, a.belly_sensors == "on", s) for s in range(a.seeds)]
+    a = field_arguments(__doc__, seeds=50).parse_args()
+    jobs = field_jobs(a)
     runs = pooled(run, jobs, a.workers)
     ev = [e for r in runs for e in r["events"]]
     print(f"{a.family} (belly sensors {a.belly_sensors}), tuning seeds 0-{a.seeds - 1}, "

@@ -18,10 +18,9 @@ Run: ``python docs/results/share_travel.py [--family belly-random] [--belly-sens
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
-from _runs import Recorder, arguments, pooled
+from _runs import Recorder, field_arguments, field_jobs, pooled, seeded_field
 
 WINDOW_S = 1.0
 SPIN = 0.25  # a window is "spin" when the true travel is below this fraction of the believed
@@ -46,12 +45,9 @@ class _Windows(Recorder):
 
 def run(job: tuple[str, bool, int]) -> list[tuple[float, ...]]:
     from snakeshape.experiments.runner import run_scenario
-    from snakeshape.experiments.scenario import load_scenario
-    from snakeshape.experiments.seeding import field_scenario
 
     family, belly, seed = job
-    sc = field_scenario(load_scenario(family), seed)
-    sc = replace(sc, robot=replace(sc.robot, belly_sensors=belly))
+    sc = seeded_field(family, seed, belly)
     obs = _Windows()
     r = run_scenario(sc, None, video=False, method="auto", knowledge="onboard",
                      extra_observers=(obs,))  # fmt: skip
@@ -72,11 +68,8 @@ def run(job: tuple[str, bool, int]) -> list[tuple[float, ...]]:
 
 
 def main() -> None:
-    ap = arguments(__doc__, seeds=30)
-    ap.add_argument("--family", default="belly-random")
-    ap.add_argument("--belly-sensors", choices=("on", "off"), default="off")
-    a = ap.parse_args()
-    jobs = [(a.family, a.belly_sensors == "on", s) for s in range(a.seeds)]
+    a = field_arguments(__doc__, seeds=30).parse_args()
+    jobs = field_jobs(a)
     w = np.array([x for r in pooled(run, jobs, a.workers) for x in r])
     if not len(w):
         print("no driving windows")
