@@ -141,7 +141,8 @@ class GroundTruth(Protocol):
 def validate_command(
     robot: RobotParams, joint_targets: np.ndarray, wheel_speeds: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Refuse NaN/inf and joint targets past the limits before they reach actuators.
+    """Refuse NaN/inf, joint targets past the limits and wheel speeds past
+    ``robot.wheel_speed_limit`` before they reach actuators.
 
     Returns the command as float arrays; raises :class:`~snakeshape.errors.SnakeshapeError`.
     """
@@ -163,5 +164,11 @@ def validate_command(
         j = int(np.argmax(excess))
         raise SnakeshapeError(
             f"joint {j + 1} target {q[j]:.3f} rad exceeds its limit ±{lim[j]:.3f}"
+        )
+    if max(float(w.max()), -float(w.min())) > robot.wheel_speed_limit + 1e-9:
+        i = int(np.argmax(np.abs(w)))
+        raise SnakeshapeError(
+            f"wheel {i // 2 + 1} {'left' if i % 2 == 0 else 'right'} speed "
+            f"{w.flat[i]:.3f} rad/s exceeds wheel_speed_limit {robot.wheel_speed_limit:g} rad/s"
         )
     return q, w

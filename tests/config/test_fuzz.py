@@ -172,7 +172,7 @@ def _in_bounds(key: str):
 
 
 ROBOT_KEYS = ("n_wheels", "link_length", "yaw_limit", "pitch_limit", "wheel_radius",
-              "wheel_offset", "joint_speed_limit")  # fmt: skip
+              "wheel_offset", "joint_speed_limit", "wheel_speed_limit")  # fmt: skip
 robot_documents = st.fixed_dictionaries(
     {k: _in_bounds(f"RobotParams.{k}") for k in ROBOT_KEYS}
     | {"belly_sensors": st.booleans(), "name": st.text(max_size=20)}

@@ -7,6 +7,7 @@ from snakeshape.control.shape_shift import joint_angles
 from snakeshape.control.wheels import local_wheel_speeds
 from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.deforming import DeformingPart
+from snakeshape.kinematics.robot import RobotParams
 
 
 def test_round_trip_has_no_jump(robot):
@@ -114,6 +115,41 @@ def test_joint_commands_respect_the_servo_speed_limit(robot):
         cmd = ctl.step(np.clip(jumpy, -robot.joint_limits, robot.joint_limits))
         assert np.max(np.abs(cmd.joint_targets - prev)) <= step_max + 1e-12
         prev = cmd.joint_targets
+
+
+def test_wheel_commands_respect_the_wheel_speed_limit():
+    """No wheel command exceeds wheel_speed_limit: in local mode the period's whole
+    motion is slowed (joint step and wheels by one factor, so the wheels keep pace with
+    the joints); in shape shift the wheels are scaled. Both are counted."""
+    from dataclasses import replace
+
+    fast = RobotParams()
+    slow = replace(fast, wheel_speed_limit=0.5)
+    ctl = SnakeController(slow, dt=0.05)
+    for _ in range(20):  # shape shift at 0.3 m/s asks 6 rad/s of every wheel
+        cmd = ctl.step(ctl.psi_cmd, 0.3)
+        assert np.max(np.abs(cmd.wheel_speeds)) <= slow.wheel_speed_limit + 1e-12
+    assert ctl.wheel_limited_count == 20
+
+    def local_run(r: RobotParams) -> tuple[list, int]:  # the same plan, ideal servos
+        c = SnakeController(r, dt=0.05)
+        c.start_local(DeformingPart(r, 3, 7), LocalSettings(switch_back_after=None))
+        out = []
+        for _ in range(40):
+            before = c.psi_cmd.copy()
+            cmd = c.step(c.psi_cmd)
+            out.append((cmd.joint_targets - before, cmd.wheel_speeds))
+        return out, c.wheel_limited_count
+
+    f, n_f = local_run(fast)
+    first = float(np.max(np.abs(f[0][1])))
+    slow = replace(fast, wheel_speed_limit=0.5 * first)
+    s, n_s = local_run(slow)
+    assert n_f == 0 and n_s > 0
+    assert max(float(np.max(np.abs(w))) for _, w in s) <= slow.wheel_speed_limit + 1e-12
+    # the first period: joint step and wheels are the fast robot's times one factor
+    np.testing.assert_allclose(s[0][0], 0.5 * f[0][0], atol=1e-12)
+    np.testing.assert_allclose(s[0][1], 0.5 * f[0][1], atol=1e-12)
 
 
 def test_local_time_is_counted_in_periods(robot):

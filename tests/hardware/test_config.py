@@ -85,6 +85,14 @@ def test_limit_beyond_the_robot(tmp_path):
     )
 
 
+def test_wheel_velocity_limit_below_the_robots(tmp_path):
+    msg = _error(_edit(tmp_path, "velocity_limit = 10.0", "velocity_limit = 4.0"))
+    assert (
+        "hardware.wheels[0].velocity_limit = 4 rad/s is below robot t2-snake-3.1's "
+        "wheel_speed_limit 10 rad/s" in msg
+    )
+
+
 def test_zero_offset_that_leaves_the_count_range(tmp_path):
     msg = _error(_edit(tmp_path, "id = 2\n", "id = 2\nzero_offset = 300\n"))
     assert "hardware.joints[1]: joint 2 at -1.92 rad would be count" in msg

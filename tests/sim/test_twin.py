@@ -61,6 +61,10 @@ def test_send_refuses_bad_commands():
         tw.send(np.full(17, 3.0), np.zeros((9, 2)))
     with pytest.raises(SnakeshapeError, match="wheel_speeds"):
         tw.send(np.zeros(17), np.zeros(9))
+    fast = np.zeros((9, 2))
+    fast[4, 1] = -ROBOT.wheel_speed_limit - 0.01
+    with pytest.raises(SnakeshapeError, match=r"wheel 5 right speed -10\.010 rad/s exceeds"):
+        tw.send(np.zeros(17), fast)
 
 
 def test_reading_shapes():

@@ -123,6 +123,7 @@ BOUNDS: dict[str, Bound] = {
     "RobotParams.wheel_radius": _b(0.002, 1.0, "m"),
     "RobotParams.wheel_offset": _b(0.002, 2.0, "m"),
     "RobotParams.joint_speed_limit": _b(0.01, 100.0, "rad/s"),
+    "RobotParams.wheel_speed_limit": _b(0.1, 100.0, "rad/s"),
     "RobotParams.name": Bound(max_len=100),
     # [sim] (sim.model.SimParams)
     "SimParams.timestep": _b(1e-4, 0.02, "s"),

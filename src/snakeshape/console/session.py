@@ -432,9 +432,10 @@ class ConsoleSession:
             driver.end_reason = "error"
         finally:
             self.speed = driver.speed
+            extra = {**hardware_metrics(twin), "wheel_limited_periods": ctl.wheel_limited_count}
             m = console_metrics(sc, driver, log, twin, wall_seconds=time.perf_counter() - wall0,
                                 error=error, rate_limited=ctl.rate_limited_count,
-                                error_cause=cause, extra=hardware_metrics(twin))  # fmt: skip
+                                error_cause=cause, extra=extra)  # fmt: skip
             write_json(self.out / "metrics.json", m.to_json())
             self.last_metrics = m
             self.runs += 1

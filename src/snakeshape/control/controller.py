@@ -11,7 +11,10 @@ safety band around the measurement; the trailing part follows the stored curve
 shifted by ``σ_t = l·min(2t/T, 2)``; wheels follow the general wheel rule.
 Switching back rebuilds the curve from the commanded shape by Eq. 17, so neither
 switch makes the joint targets jump. In every mode the joint commands move by at
-most ``joint_speed_limit · dt`` per period (counted in ``rate_limited_count``).
+most ``joint_speed_limit · dt`` per period (counted in ``rate_limited_count``), and
+no wheel command exceeds ``wheel_speed_limit``: in local mode a period whose wheel rule
+asks more is slowed as a whole (joint step and wheels scaled alike), in shape shift
+the wheels are scaled (``wheel_limited_count``).
 """
 
 from __future__ import annotations
@@ -112,6 +115,9 @@ class SnakeController:
         self.last_local: LocalStep | None = None
         self._frozen_track: CurvatureTrack | None = None
         self.rate_limited_count = 0  # periods in which a joint command was rate limited
+        #: periods in which the wheel rule asked more than ``wheel_speed_limit`` (the
+        #: period's motion was slowed to fit)
+        self.wheel_limited_count = 0
         self._s_frozen = 0.0
         self._deform: slice | np.ndarray = slice(0, 0)
         self._trail: slice | np.ndarray = slice(0, 0)
@@ -266,7 +272,11 @@ class SnakeController:
         if self.mode == Mode.SHAPE_SHIFT:
             out = self.shape_shift.step(v_c, kappa_y, kappa_p, roll)
             self.psi_cmd = self._limit_rate(out.joint_targets)
-            return Command(self.psi_cmd.copy(), out.wheel_speeds, Mode.SHAPE_SHIFT, None, 0.0)
+            wheels = out.wheel_speeds
+            scale = self._wheel_scale(wheels)
+            if scale < 1.0:
+                wheels = wheels * scale
+            return Command(self.psi_cmd.copy(), wheels, Mode.SHAPE_SHIFT, None, 0.0)
         return self._local_step(meas)
 
     def rollout_local(self, steps: int) -> LocalRollout:
@@ -401,12 +411,28 @@ class SnakeController:
         psi_dot = (new - self.psi_cmd) / dt
         # the wheel rule is compiled for any parts (the several-part law runs in numpy)
         wheels = local_wheel_speeds(part, new, psi_dot, "auto")
+        scale = self._wheel_scale(wheels)
+        if scale < 1.0:
+            # slow this period's whole motion (the wheel rule is linear in ψ̇), so the
+            # wheels stay within their limit and keep pace with the joints
+            new = self.psi_cmd + scale * (new - self.psi_cmd)
+            wheels *= scale
         self.psi_cmd = new
         self.k_local += 1
         self.last_local = info
         if not (math.isfinite(float(np.add.reduce(new))) and math.isfinite(float(wheels.sum()))):
             raise SnakeshapeError("controller produced a non-finite command")
         return Command(new.copy(), wheels, Mode.LOCAL, info, t1)
+
+    def _wheel_scale(self, wheels: np.ndarray) -> float:
+        """1, or the factor that brings the fastest wheel command to ``wheel_speed_limit``
+        (counted in ``wheel_limited_count``)."""
+        peak = max(float(wheels.max()), -float(wheels.min()))
+        lim = self.robot.wheel_speed_limit
+        if peak <= lim:
+            return 1.0
+        self.wheel_limited_count += 1
+        return lim / peak
 
     def _limit_rate(self, target: np.ndarray) -> np.ndarray:
         """Move from the last command toward ``target`` no faster than the servo limit."""

@@ -294,6 +294,7 @@ def _finish(sc, driver, log, twin, ctl, recovery, vid, out, wall, error, cause, 
         spans = tuple(driver.spans)
     # the log's "phase" column indexes these labels
     extra = {**metrics.extra, "log_phase_labels": list(log.labels), **hardware_metrics(twin),
+             "wheel_limited_periods": ctl.wheel_limited_count,
              "environment": environment()}  # fmt: skip
     for key, ev in (evaluations or {}).items():
         summary = ev.summary()

@@ -283,6 +283,15 @@ class HardwareConfig:
             if m.id in seen:
                 raise ConfigError(f"servo id {m.id} is used twice: by {seen[m.id]} and {m.name}")
             seen[m.id] = m.name
+        for i, w in enumerate(self.wheels):
+            if w.velocity_limit < robot.wheel_speed_limit - 1e-9:
+                raise ConfigError(
+                    f"hardware.wheels[{i}].velocity_limit = {w.velocity_limit:g} rad/s is below "
+                    f"robot {robot.name}'s wheel_speed_limit {robot.wheel_speed_limit:g} rad/s "
+                    "(the controller may command up to it and the servo would refuse); "
+                    f"allowed: velocity_limit ≥ {robot.wheel_speed_limit:g}, or a lower "
+                    "robot wheel_speed_limit"
+                )
         lim = robot.joint_limits
         for i, j in enumerate(self.joints):
             where = f"hardware.joints[{i}]"

@@ -38,6 +38,10 @@ class RobotParams:
         wheel_radius: wheel radius ``r_w`` [m].
         wheel_offset: lateral distance ``l_w`` of each wheel from the centre line [m].
         joint_speed_limit: servo speed limit [rad/s] applied to joint commands.
+        wheel_speed_limit: wheel motor speed limit [rad/s at the wheel]: the controller
+            slows a period's motion so that no wheel command exceeds it, and
+            ``validate_command`` refuses one that does (a velocity-mode servo refuses a
+            goal above its Velocity Limit).
         belly_sensors: whether each link's underside carries a force sensor (a part of
             the build: without them ``Reading.belly_forces`` is None). The
             ``t2-snake-3.1`` preset has none, as the paper's robot.
@@ -51,6 +55,7 @@ class RobotParams:
     wheel_radius: float = 0.050
     wheel_offset: float = 0.054
     joint_speed_limit: float = 4.0
+    wheel_speed_limit: float = 10.0
     belly_sensors: bool = True
     name: str = "custom"
 
@@ -64,7 +69,9 @@ class RobotParams:
                 f"belly_sensors must be true or false, got {self.belly_sensors!r}"
             )
         object.__setattr__(self, "belly_sensors", bool(self.belly_sensors))
-        for f in ("link_length", "wheel_radius", "wheel_offset", "joint_speed_limit"):
+        positive = ("link_length", "wheel_radius", "wheel_offset", "joint_speed_limit",
+                    "wheel_speed_limit")  # fmt: skip
+        for f in positive:
             object.__setattr__(self, f, require_positive(f, getattr(self, f)))
         for f in ("yaw_limit", "pitch_limit"):
             v = require_positive(f, getattr(self, f))

@@ -270,6 +270,8 @@ def _limit_rows(m: RunMetrics) -> list[Row]:
         rows.append(("max body roll", _fmt(m.roll_max_deg, "°", 1)))
     if m.rate_limited_periods:
         rows.append(("rate-limited periods", str(m.rate_limited_periods)))
+    if m.extra.get("wheel_limited_periods"):
+        rows.append(("wheel-limited periods", str(m.extra["wheel_limited_periods"])))
     if m.error:
         rows.append(("error", m.error))
     if m.video_error:
