@@ -123,13 +123,21 @@ def test_wheel_commands_respect_the_wheel_speed_limit():
     the joints); in shape shift the wheels are scaled. Both are counted."""
     from dataclasses import replace
 
-    fast = RobotParams()
+    fast = RobotParams()  # 10 rad/s: 0.3 m/s straight is 6 rad/s
     slow = replace(fast, wheel_speed_limit=0.5)
     ctl = SnakeController(slow, dt=0.05)
+    s0 = ctl.shape_shift.s_head
     for _ in range(20):  # shape shift at 0.3 m/s asks 6 rad/s of every wheel
         cmd = ctl.step(ctl.psi_cmd, 0.3)
         assert np.max(np.abs(cmd.wheel_speeds)) <= slow.wheel_speed_limit + 1e-12
     assert ctl.wheel_limited_count == 20
+    # straight, every wheel rolls at v_c / r_w: the head was slowed to limit · r_w
+    v = slow.wheel_speed_limit * slow.wheel_radius
+    assert ctl.shape_shift.s_head - s0 == pytest.approx(20 * 0.05 * v, rel=1e-9)
+    fast_ctl = SnakeController(fast, dt=0.05)  # within the limit nothing is slowed
+    for _ in range(5):
+        fast_ctl.step(fast_ctl.psi_cmd, 0.3)
+    assert fast_ctl.wheel_limited_count == 0
 
     def local_run(r: RobotParams) -> tuple[list, int]:  # the same plan, ideal servos
         c = SnakeController(r, dt=0.05)

@@ -14,7 +14,8 @@ switch makes the joint targets jump. In every mode the joint commands move by at
 most ``joint_speed_limit · dt`` per period (counted in ``rate_limited_count``), and
 no wheel command exceeds ``wheel_speed_limit``: in local mode a period whose wheel rule
 asks more is slowed as a whole (joint step and wheels scaled alike), in shape shift
-the wheels are scaled (``wheel_limited_count``).
+the head's speed ``v_c`` is lowered until Eq. 5's fastest wheel fits (both counted in
+``wheel_limited_count``).
 """
 
 from __future__ import annotations
@@ -118,6 +119,10 @@ class SnakeController:
         #: periods in which the wheel rule asked more than ``wheel_speed_limit`` (the
         #: period's motion was slowed to fit)
         self.wheel_limited_count = 0
+        # |wheel speed| per |v_c| is at most this on any curve within the joint limits (Eq. 5)
+        self._wheel_bound = (
+            1.0 + robot.wheel_offset * robot.max_yaw_curvature
+        ) / robot.wheel_radius + robot.max_pitch_curvature
         self._s_frozen = 0.0
         self._deform: slice | np.ndarray = slice(0, 0)
         self._trail: slice | np.ndarray = slice(0, 0)
@@ -270,12 +275,21 @@ class SnakeController:
             if sb is not None and self.t_local >= sb - 1e-9:
                 self.resume_shape_shift()
         if self.mode == Mode.SHAPE_SHIFT:
-            out = self.shape_shift.step(v_c, kappa_y, kappa_p, roll)
+            v = float(v_c)
+            if abs(v) * self._wheel_bound > self.robot.wheel_speed_limit:
+                # Eq. 5 is linear in v_c: slow the head so that the fastest wheel of the
+                # present curve fits (the body keeps its shape and the wheels their pace)
+                peak = float(np.max(np.abs(self.shape_shift.current(v).wheel_speeds)))
+                if peak > self.robot.wheel_speed_limit:
+                    v *= self.robot.wheel_speed_limit / peak
+            out = self.shape_shift.step(v, kappa_y, kappa_p, roll)
             self.psi_cmd = self._limit_rate(out.joint_targets)
             wheels = out.wheel_speeds
-            scale = self._wheel_scale(wheels)
+            scale = self._wheel_scale(wheels)  # the curve moved on by one period: a backstop
             if scale < 1.0:
                 wheels = wheels * scale
+            elif v != v_c:
+                self.wheel_limited_count += 1
             return Command(self.psi_cmd.copy(), wheels, Mode.SHAPE_SHIFT, None, 0.0)
         return self._local_step(meas)
 
