@@ -132,7 +132,8 @@ def run_loop(
             cmd = controller.step(
                 reading.joint_angles, head.v_c, head.kappa_y, head.kappa_p, head.roll
             )
-            # safety on every robot: nothing NaN, infinite or past a joint limit goes out
+            # safety on every robot: nothing NaN, infinite, past a joint limit or past the
+            # wheel speed limit goes out
             validate_command(robot.robot, cmd.joint_targets, cmd.wheel_speeds)
             robot.send(cmd.joint_targets, cmd.wheel_speeds)
             robot.advance()
