@@ -11,7 +11,9 @@ servo refuses a goal above its Velocity Limit, and the hardware robot stops the 
 
 Run: ``python docs/results/wheel_demand.py [--family belly-double-random]
 [--belly-sensors on] [--seeds 50] [--workers 2]`` (50 seeds of belly-double-random:
-about 6 min on two cores).
+about 6 min on two cores). ``--ideal`` prints instead what the planner's candidate
+arches ask on the kinematic model (a straight body, measured equal to commanded, no
+physics; a second).
 """
 
 from __future__ import annotations
@@ -43,10 +45,39 @@ def run(job: tuple[str, bool, int]) -> tuple[int, str, int, int, float]:
             int(np.sum(over & local)), float(peak.max(initial=0.0)))  # fmt: skip
 
 
+def ideal() -> None:
+    """Peak wheel command of each candidate arch from a straight body, ideal servos."""
+    from snakeshape.autonomy.planner import PlannerSettings
+    from snakeshape.control.controller import SnakeController
+    from snakeshape.control.local_control import LocalSettings
+    from snakeshape.kinematics.deforming import DeformingPart
+
+    r = RobotParams(wheel_speed_limit=LIMIT_OFF)
+    ps = PlannerSettings()
+    print("kinematic model, straight start, target at half the shortened chord:")
+    print("span  T [s]  height [m]  peak wheel command [rad/s]")
+    for span in sorted(set(ps.spans)):
+        part = DeformingPart(r, 3, 3 + span)
+        chord = (part.n_c - 3) * r.link_length
+        for T in (5.0, 7.5, 10.0):
+            for h in ps.heights:
+                c = SnakeController(r)
+                ls = LocalSettings(T=T, target_point=(0.5 * chord, 0.0, h), switch_back_after=None)
+                c.start_local(part, ls)
+                peak = 0.0
+                for _ in range(int(round(1.5 * T / c.dt))):
+                    peak = max(peak, float(np.max(np.abs(c.step(c.psi_cmd).wheel_speeds))))
+                print(f"{span:4d}  {T:5.1f}  {h:10.2f}  {peak:6.2f}")
+
+
 def main() -> None:
     a = field_arguments(__doc__, seeds=50, family="belly-double-random")
     a.set_defaults(belly_sensors="on")
+    a.add_argument("--ideal", action="store_true", help="the candidates on the kinematic model")
     ns = a.parse_args()
+    if ns.ideal:
+        ideal()
+        return
     rows = pooled(run, field_jobs(ns), ns.workers)
     hit = [r for r in rows if r[2] + r[3] > 0]
     print(f"{ns.family} (belly sensors {ns.belly_sensors}), tuning seeds 0-{ns.seeds - 1}, "
