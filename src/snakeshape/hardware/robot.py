@@ -149,8 +149,8 @@ class DynamixelRobot:
         self._jgear = np.array([s.gear_ratio for s in j], dtype=float)
         self._wdir = np.array([s.direction for s in w], dtype=float)
         self._wgear = np.array([s.gear_ratio for s in w], dtype=float)
-        self._wlim = np.array([s.velocity_limit for s in w], dtype=float)
-        self._wlim_units = np.abs(units.speed_to_velocity_units(self._wlim, 1, self._wgear))
+        wlim = np.array([s.velocity_limit for s in w], dtype=float)
+        self._wlim_units = np.abs(units.speed_to_velocity_units(wlim, 1, self._wgear))
         # the Current Limit as the register holds it (2.69 mA steps)
         amps = [s.current_limit for s in j] + [s.current_limit for s in w]
         self._ilim = units.units_to_current(units.current_to_units(np.array(amps)))
@@ -582,14 +582,9 @@ class DynamixelRobot:
                 f"joint {j + 1} target {q[j]:.3f} rad exceeds its hardware "
                 f"position_limit ±{self._jlim[j]:.3f}"
             )
+        # validate_command held the wheels to the robot's wheel_speed_limit, which no
+        # servo's velocity_limit is below (HardwareConfig.check, at construction)
         wf = w.ravel()
-        wover = np.abs(wf) - self._wlim
-        if float(wover.max()) > 1e-9:
-            i = int(np.argmax(wover))
-            raise SnakeshapeError(
-                f"{self._name(self.wheel_ids[i])} speed {wf[i]:.3f} rad/s exceeds its "
-                f"velocity_limit {self._wlim[i]:.3f} rad/s"
-            )
         if self.estopped:
             q = self._held if self._held is not None else self._present_angles()
             wf = np.zeros_like(wf)
