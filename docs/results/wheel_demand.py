@@ -11,9 +11,9 @@ servo refuses a goal above its Velocity Limit, and the hardware robot stops the 
 
 Run: ``python docs/results/wheel_demand.py [--family belly-double-random]
 [--belly-sensors on] [--seeds 50] [--workers 2]`` (50 seeds of belly-double-random:
-about 6 min on two cores). ``--ideal`` prints instead what the planner's candidate
-arches ask on the kinematic model (a straight body, measured equal to commanded, no
-physics; a second).
+about 6 min on two cores). ``--ideal`` prints instead what the planner's candidates
+ask on the kinematic model (a straight body, measured equal to commanded, no physics;
+a few seconds).
 """
 
 from __future__ import annotations
@@ -46,28 +46,28 @@ def run(job: tuple[str, bool, int]) -> tuple[int, str, int, int, float]:
 
 
 def ideal() -> None:
-    """Peak wheel command of each candidate arch from a straight body, ideal servos."""
-    from snakeshape.autonomy.planner import PlannerSettings
+    """Peak wheel command of the planner's candidates for a stuck point in the middle of
+    a straight body, each run on the kinematic model (measured equal to commanded)."""
+    from snakeshape.autonomy.planner import PlannerSettings, plan_recovery
+    from snakeshape.autonomy.stuck import StuckPoint
     from snakeshape.control.controller import SnakeController
-    from snakeshape.control.local_control import LocalSettings
-    from snakeshape.kinematics.deforming import DeformingPart
 
     r = RobotParams(wheel_speed_limit=LIMIT_OFF)
-    ps = PlannerSettings()
-    print("kinematic model, straight start, target at half the shortened chord:")
-    print("span  T [s]  height [m]  peak wheel command [rad/s]")
-    for span in sorted(set(ps.spans)):
-        part = DeformingPart(r, 3, 3 + span)
-        chord = (part.n_c - 3) * r.link_length
-        for T in (5.0, 7.5, 10.0):
-            for h in ps.heights:
-                c = SnakeController(r)
-                ls = LocalSettings(T=T, target_point=(0.5 * chord, 0.0, h), switch_back_after=None)
-                c.start_local(part, ls)
-                peak = 0.0
-                for _ in range(int(round(1.5 * T / c.dt))):
-                    peak = max(peak, float(np.max(np.abs(c.step(c.psi_cmd).wheel_speeds))))
-                print(f"{span:4d}  {T:5.1f}  {h:10.2f}  {peak:6.2f}")
+    point = StuckPoint(4, 5, (9,), 20.0)
+    print("kinematic model, straight start, stuck at wheels 4-5: every candidate")
+    print("T [s]  candidates  peak wheel command [rad/s] (largest, median)")
+    for T in (5.0, 7.5, 10.0):
+        ps = PlannerSettings()
+        ps = replace(ps, base=replace(ps.base, T=T))
+        peaks = []
+        for plan in plan_recovery(r, np.zeros(r.n_joints), [point], ps):
+            c = SnakeController(r)
+            plan.start(c)
+            peak = 0.0
+            for _ in range(int(round(1.5 * T / c.dt))):
+                peak = max(peak, float(np.max(np.abs(c.step(c.psi_cmd).wheel_speeds))))
+            peaks.append(peak)
+        print(f"{T:5.1f}  {len(peaks):10d}  {max(peaks):6.2f}  {np.median(peaks):6.2f}")
 
 
 def main() -> None:
