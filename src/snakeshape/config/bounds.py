@@ -318,6 +318,8 @@ BOUNDS: dict[str, Bound] = {
     "OperatorSettings.behind": _b(0.0, 10.0, "m"),
     "OperatorSettings.replan_interval": _b(0.01, 60.0, "s"),
     "OperatorSettings.lane_hysteresis": _b(0.01, 1.0),
+    "OperatorSettings.lane_tolerance": _b(0.0, 1.0, "m"),
+    "OperatorSettings.pitch_delay_links": _b(0.0, 10.0, "links"),
     "OperatorSettings.stop_distance": _b(0.0, 5.0, "m"),
     "OperatorSettings.slow_distance": _b(1e-3, 10.0, "m"),
     "OperatorSettings.unknown_speed_fraction": _b(0.0, 1.0),

@@ -19,10 +19,21 @@ oracle or flat) and its pose estimate, on a receding horizon:
   heading and the line to that point; κ_p = -κ_vertical (κ_p > 0 pitches the nose
   down), κ_y = κ_horizontal toward the lane. Both are clipped to
   ``max_curvature_fraction`` of the limit curvature ψ_lim / 2l.
+* **Pitch delay.** Under shape shift the head does not pitch when κ_p is commanded:
+  the curvature reaches the first pitch joint only after the head has travelled
+  about a link (``pitch_delay_links``; measured in the twin: docs/stepfield.md,
+  "0.11: the operator's steering"). Pursuit on the measured pitch alone then
+  oscillates (the head bobbed by up to 0.35 rad on flat ground), so the pitch it
+  steers by is predicted: the estimated pitch plus the pitch still to come from the
+  κ_p it commanded over that last distance (a Smith predictor with the delay in
+  metres of commanded travel, not in time). :meth:`MapOperator.forget` clears that
+  history when another motion has moved the body (local control, righting).
 * **Lane.** Like an operator picking a line, it drives along the straight lane
   y = const (within ``lane_range`` of the mission's axis) whose left and right wheel
   tracks see the smallest height differences (sum of squares over the known ground
-  ahead): a 180 mm step between the left and right wheels tips the robot over. With
+  ahead, each less ``lane_tolerance``: differences within the map's noise count as
+  none, so noise alone never moves the lane): a 180 mm step between the left and
+  right wheels tips the robot over. With
   ``lane_height_weight`` w > 0 the risk also counts w × the squared heights under the
   lane's centre line. A new lane is taken only when its risk is below
   ``lane_hysteresis`` × the current lane's (no weaving between equal lanes).
@@ -76,6 +87,8 @@ class OperatorSettings:
     behind: float = 0.3  # [m] behind the head
     replan_interval: float = 0.5  # [s]
     lane_hysteresis: float = 0.7  # a new lane must be this much less risky
+    lane_tolerance: float = 0.02  # [m] left/right differences below this count as none
+    pitch_delay_links: float = 1.0  # head travel [link lengths] before κ_p pitches the head
     stop_distance: float = 0.05  # [m] unknown ground this close ahead: creep or stop
     slow_distance: float = 0.25  # [m] unknown ground closer than this: slow down
     unknown_speed_fraction: float = 0.2  # creep while scans keep arriving
@@ -95,6 +108,7 @@ class OperatorSettings:
             )
 
 
+_HISTORY = 1024  # periods of commanded curvature kept: covers the delay above 2 mm/s
 _LINE_SPACING = 0.0075  # [m] between the map's sample lines across the lanes
 _WHEEL_BAND = 0.03  # [m] a wheel's width and a little
 
@@ -131,6 +145,30 @@ class MapOperator:
         self._ky_max = s.max_curvature_fraction * robot.max_yaw_curvature
         self._kp_max = s.max_curvature_fraction * robot.max_pitch_curvature
         self._lanes = self.axis_y + np.arange(-s.lane_range, s.lane_range + 1e-9, 0.015)
+        # the commanded pitch change per period and its travel, newest last (a ring)
+        self._delay = s.pitch_delay_links * robot.link_length
+        self._dpitch = np.zeros(_HISTORY)
+        self._ds = np.zeros(_HISTORY)
+        self._n_hist = 0
+        self._period = float(period)
+
+    def forget(self) -> None:
+        """Clear the commanded-curvature history (another motion moved the body)."""
+        self._n_hist = 0
+
+    def pending_pitch(self) -> float:
+        """The head pitch [rad] (nose up positive) still to come from the κ_p commanded
+        over the last ``pitch_delay_links`` link lengths of commanded travel."""
+        left, total = self._delay, 0.0
+        n = min(self._n_hist, _HISTORY)
+        for i in range(n):
+            j = (self._n_hist - 1 - i) % _HISTORY
+            ds = self._ds[j]
+            if ds >= left:
+                return total + self._dpitch[j] * (left / ds)
+            total += self._dpitch[j]
+            left -= ds
+        return total
 
     # ---------------------------------------------------------------- planning
     def _sample(self, ground: HeightMap, x: np.ndarray) -> None:
@@ -159,6 +197,7 @@ class MapOperator:
         risks = np.empty(len(self._lanes))
         for i, y in enumerate(self._lanes):
             d = self._band(y + lw, _WHEEL_BAND) - self._band(y - lw, _WHEEL_BAND)
+            d = np.maximum(np.abs(d) - s.lane_tolerance, 0.0)
             r = float(np.nansum(d**2)) + 1e-3 * abs(y - self.axis_y)
             if s.lane_height_weight > 0.0:
                 r += s.lane_height_weight * float(np.nansum(self._band(y, 0.0) ** 2))
@@ -254,7 +293,7 @@ class MapOperator:
         yaw = math.atan2(ex[1], ex[0])
         L = s.lookahead
         dz = self.path_height(head[0] + L) - head[2]
-        a_v = math.atan2(dz, L) - pitch
+        a_v = math.atan2(dz, L) - (pitch + self.pending_pitch())
         kp = -2.0 * math.sin(a_v) / math.hypot(L, dz)
         y_t = self.lane_y(head[0] + L)
         a_h = math.atan2(y_t - head[1], L) - yaw
@@ -262,9 +301,11 @@ class MapOperator:
         theta = 0.0
         if s.roll_compensation > 0.0:
             theta = -s.roll_compensation * math.atan2(R[2, 1], R[2, 2])
-        return HeadCommand(
-            self.speed(stability, float(head[0]), scan_age),
-            float(np.clip(ky, -self._ky_max, self._ky_max)),
-            float(np.clip(kp, -self._kp_max, self._kp_max)),
-            theta,
-        )
+        v = self.speed(stability, float(head[0]), scan_age)
+        kp = float(np.clip(kp, -self._kp_max, self._kp_max))
+        ds = v * self._period
+        if ds > 0.0:  # κ_p > 0 pitches the nose down: dθ/ds = -κ_p
+            j = self._n_hist % _HISTORY
+            self._dpitch[j], self._ds[j] = -kp * ds, ds
+            self._n_hist += 1
+        return HeadCommand(v, float(np.clip(ky, -self._ky_max, self._ky_max)), kp, theta)

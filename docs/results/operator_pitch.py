@@ -1,0 +1,122 @@
+"""The field operator on a flat floor: does the head bob, does the lane wander?
+
+Runs the field supervisor (automatic method, onboard knowledge, the robot's sensors)
+on a flat floor for 40 s, once per operator variant:
+
+* ``0.10``: pursuit on the measured pitch, lanes compared with no tolerance
+  (``pitch_delay_links = 0``, ``lane_tolerance = 0``);
+* ``pitch only``: the pitch predictor alone (``lane_tolerance = 0``);
+* ``0.11``: the defaults (the pitch predictor and ``lane_tolerance``).
+
+and prints, over the periods after the first 8 s (calibration and start-up): the
+largest true head pitch, the head's height range, the head's lateral range and the
+share of periods with κ_p or κ_y at the operator's clip. It also identifies the
+delay the predictor compensates from the ``0.10`` run (whose oscillation excites the
+loop): the lag at which the head's true pitch rate best matches ``-κ_p v_c``, in
+metres of travel and in link lengths, with the regression gain.
+
+Run: ``python docs/results/operator_pitch.py [--seeds 3]`` (sensor seeds 0..N-1;
+about 10 s per run on one core).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tomllib
+from dataclasses import replace
+
+import numpy as np
+
+FLAT = """name = "flat-field"
+description = "a flat floor under the field supervisor"
+robot = { preset = "t2-snake-3.1", belly_sensors = true }
+period = 0.05
+
+[terrain]
+kind = "flat"
+
+[start]
+head_position = [0.0, 0.0, 0.051]
+settle = 1.0
+
+[autonomy]
+method = "auto"
+time_limit = 40.0
+goal_x = 10.0
+"""
+
+VARIANTS = {
+    "0.10": {"pitch_delay_links": 0.0, "lane_tolerance": 0.0},
+    "pitch only": {"lane_tolerance": 0.0},
+    "0.11": {},
+}
+
+
+def run(variant: dict, seed: int):  # type: ignore[no-untyped-def]
+    from snakeshape.experiments.runner import run_scenario
+    from snakeshape.experiments.scenario import scenario_from_dict
+
+    sc = scenario_from_dict(tomllib.loads(FLAT + f"\n[sensors]\nseed = {seed}\n"), "flat-field")
+    a = sc.autonomy
+    sc = replace(sc, autonomy=replace(a, operator=replace(a.operator, **variant)))
+    return sc, run_scenario(sc, None, video=False).log
+
+
+def pitch_of(log) -> np.ndarray:  # type: ignore[no-untyped-def]
+    w, x, y, z = (log.column(c) for c in ("head_qw", "head_qx", "head_qy", "head_qz"))
+    return -np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))  # nose up positive
+
+
+def identify(log, period: float) -> tuple[float, float, float]:  # type: ignore[no-untyped-def]
+    """(lag [m], gain, correlation) of the pitch rate against -κ_p v_c."""
+    t, kp, v = log.column("t"), log.column("kappa_p"), log.column("v_c")
+    rate = np.gradient(pitch_of(log), t)
+    m = t > 8.0
+    a_all, b_all = rate[m], -(kp * v)[m]
+    best = (0.0, 0.0, -1.0)
+    for lag in range(0, int(6.0 / period)):
+        a, b = a_all[lag:], b_all[: len(a_all) - lag]
+        if float(np.dot(b, b)) == 0.0:
+            continue
+        c = float(np.corrcoef(a, b)[0, 1])
+        if c > best[2]:
+            vm = float(np.mean(v[m]))
+            best = (lag * period * vm, float(np.dot(a, b) / np.dot(b, b)), c)
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    a = ap.parse_args()
+    print(
+        "| variant | seed | max pitch [rad] | head z [m] | head y [m] | κ_p clipped | κ_y clipped |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    ident = []
+    for name, var in VARIANTS.items():
+        for seed in range(a.seeds):
+            sc, log = run(var, seed)
+            t = log.column("t")
+            m = t > 8.0
+            p, hz, hy = pitch_of(log)[m], log.column("head_z")[m], log.column("head_y")[m]
+            kp, ky = log.column("kappa_p")[m], log.column("kappa_y")[m]
+            op = sc.autonomy.operator
+            robot = sc.robot
+            kp_max = op.max_curvature_fraction * robot.max_pitch_curvature
+            ky_max = op.max_curvature_fraction * robot.max_yaw_curvature
+            print(f"| {name} | {seed} | {np.max(np.abs(p)):.3f} | {hz.min():.3f}-{hz.max():.3f} "
+                  f"| {hy.min():+.3f} to {hy.max():+.3f} "
+                  f"| {np.mean(np.abs(kp) >= kp_max - 1e-9):.0%} "
+                  f"| {np.mean(np.abs(ky) >= ky_max - 1e-9):.0%} |")  # fmt: skip
+            if name == "0.10":
+                ident.append((*identify(log, sc.period), robot.link_length))
+    for seed, (lag, gain, c, link) in enumerate(ident):
+        print(
+            f"seed {seed}: the pitch rate follows -κ_p v_c {lag:.4f} m later "
+            f"({lag / link:.2f} link lengths), gain {gain:.2f}, correlation {c:.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
