@@ -4,9 +4,10 @@ Runs the field supervisor (automatic method, onboard knowledge, the robot's sens
 on a flat floor for 40 s, once per operator variant:
 
 * ``0.10``: pursuit on the measured pitch, lanes compared with no tolerance
-  (``pitch_delay_links = 0``, ``lane_tolerance = 0``);
-* ``pitch only``: the pitch predictor alone (``lane_tolerance = 0``);
-* ``0.11``: the defaults (the pitch predictor and ``lane_tolerance``).
+  (``lane_tolerance = 0``);
+* ``0.11``: the defaults (``lane_tolerance`` 0.02 m, no pitch predictor);
+* ``0.11 + predictor``: the defaults with the pitch predictor
+  (``pitch_delay_links = 1``).
 
 and prints, over the periods after the first 8 s (calibration and start-up): the
 largest true head pitch, the head's height range, the head's lateral range and the
@@ -46,9 +47,9 @@ goal_x = 10.0
 """
 
 VARIANTS = {
-    "0.10": {"pitch_delay_links": 0.0, "lane_tolerance": 0.0},
-    "pitch only": {"lane_tolerance": 0.0},
+    "0.10": {"lane_tolerance": 0.0},
     "0.11": {},
+    "0.11 + predictor": {"pitch_delay_links": 1.0},
 }
 
 

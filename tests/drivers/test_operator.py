@@ -25,8 +25,11 @@ def _pitched(pitch: float, z: float) -> PoseEstimate:
     return PoseEstimate(0.0, np.array([0.0, 0.0, z]), R, np.zeros(3), 0.0)
 
 
+PREDICT = OperatorSettings(pitch_delay_links=1.0)
+
+
 def test_pitch_predictor_sums_the_commanded_curvature_over_the_delay():
-    op = MapOperator(ROBOT, OperatorSettings(), PERIOD)
+    op = MapOperator(ROBOT, PREDICT, PERIOD)
     pose = _pitched(0.1, ROBOT.wheel_radius + op.settings.clearance)  # right height, nose up
     cmds = [op.command(pose, FlatGround()) for _ in range(60)]
     assert cmds[0].kappa_p > 0.0  # κ_p > 0 pitches the nose down
@@ -45,15 +48,15 @@ def test_pitch_predictor_sums_the_commanded_curvature_over_the_delay():
     assert op.pending_pitch() == pytest.approx(want, rel=1e-12)
     op.forget()
     assert op.pending_pitch() == 0.0
-    # without the predictor the command keeps pushing at the full pitch error
-    plain = MapOperator(ROBOT, OperatorSettings(pitch_delay_links=0.0), PERIOD)
+    # without the predictor (the default) the command keeps pushing at the full error
+    plain = MapOperator(ROBOT, OperatorSettings(), PERIOD)
     first, *_, last = [plain.command(pose, FlatGround()) for _ in range(60)]
     assert last.kappa_p == pytest.approx(first.kappa_p, rel=1e-9)
 
 
 def test_pitch_predictor_ring_covers_a_slow_head():
     """At a crawl the delay spans many periods; the ring keeps them (no allocation)."""
-    op = MapOperator(ROBOT, OperatorSettings(speed=0.002), PERIOD)
+    op = MapOperator(ROBOT, replace(PREDICT, speed=0.002), PERIOD)
     pose = _pitched(0.05, ROBOT.wheel_radius + op.settings.clearance)
     for _ in range(2000):  # more periods than the ring holds
         op.command(pose, FlatGround())
@@ -116,9 +119,10 @@ def _head_pitch_after(settle: float, **operator) -> np.ndarray:
     return pitch[log.column("t") > settle]
 
 
-def test_the_head_does_not_bob_on_a_flat_floor():
-    """Closed loop in the twin (onboard knowledge, datasheet sensors): with the predictor
-    the head stays within 0.15 rad of level (measured: 0.07 rad); pursuit on the
-    measured pitch alone oscillates with a growing amplitude (0.35 rad after 40 s)."""
-    assert np.max(np.abs(_head_pitch_after(8.0))) < 0.15
-    assert np.max(np.abs(_head_pitch_after(8.0, pitch_delay_links=0.0))) > 0.2
+def test_the_predictor_stops_the_head_bobbing_on_a_flat_floor():
+    """Closed loop in the twin (onboard knowledge, datasheet sensors): pursuit on the
+    measured pitch alone (the default) oscillates with a growing amplitude (0.35 rad
+    after 40 s); with the predictor the head stays within 0.15 rad of level
+    (measured: 0.07 rad)."""
+    assert np.max(np.abs(_head_pitch_after(8.0, pitch_delay_links=1.0))) < 0.15
+    assert np.max(np.abs(_head_pitch_after(8.0))) > 0.2

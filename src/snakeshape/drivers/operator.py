@@ -19,15 +19,18 @@ oracle or flat) and its pose estimate, on a receding horizon:
   heading and the line to that point; κ_p = -κ_vertical (κ_p > 0 pitches the nose
   down), κ_y = κ_horizontal toward the lane. Both are clipped to
   ``max_curvature_fraction`` of the limit curvature ψ_lim / 2l.
-* **Pitch delay.** Under shape shift the head does not pitch when κ_p is commanded:
-  the curvature reaches the first pitch joint only after the head has travelled
-  about a link (``pitch_delay_links``; measured in the twin: docs/stepfield.md,
-  "0.11: the operator's steering"). Pursuit on the measured pitch alone then
-  oscillates (the head bobbed by up to 0.35 rad on flat ground), so the pitch it
-  steers by is predicted: the estimated pitch plus the pitch still to come from the
-  κ_p it commanded over that last distance (a Smith predictor with the delay in
-  metres of commanded travel, not in time). :meth:`MapOperator.forget` clears that
-  history when another motion has moved the body (local control, righting).
+* **Pitch delay** (an option, off by default). Under shape shift the head does not
+  pitch when κ_p is commanded: the curvature reaches the first pitch joint only
+  after the head has travelled about a link (measured in the twin: 0.97 link
+  lengths, docs/stepfield.md, "0.11: the operator's steering"). Pursuit on the
+  measured pitch therefore oscillates: on a flat floor the head bobs by up to
+  0.35 rad. With ``pitch_delay_links`` > 0 the pitch it steers by is predicted: the
+  estimated pitch plus the pitch still to come from the κ_p it commanded over that
+  last distance (a Smith predictor, the delay in metres of commanded travel, not in
+  time); :meth:`MapOperator.forget` clears that history when another motion has
+  moved the body (local control, righting). It stops the bobbing, but on the
+  step-field tuning seeds it crossed fewer fields (the same docs section), so it is
+  not the default.
 * **Lane.** Like an operator picking a line, it drives along the straight lane
   y = const (within ``lane_range`` of the mission's axis) whose left and right wheel
   tracks see the smallest height differences (sum of squares over the known ground
@@ -88,7 +91,7 @@ class OperatorSettings:
     replan_interval: float = 0.5  # [s]
     lane_hysteresis: float = 0.7  # a new lane must be this much less risky
     lane_tolerance: float = 0.02  # [m] left/right differences below this count as none
-    pitch_delay_links: float = 1.0  # head travel [link lengths] before κ_p pitches the head
+    pitch_delay_links: float = 0.0  # [link lengths] of travel before κ_p pitches the head; 0: off
     stop_distance: float = 0.05  # [m] unknown ground this close ahead: creep or stop
     slow_distance: float = 0.25  # [m] unknown ground closer than this: slow down
     unknown_speed_fraction: float = 0.2  # creep while scans keep arriving
