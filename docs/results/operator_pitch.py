@@ -3,16 +3,15 @@
 Runs the field supervisor (automatic method, onboard knowledge, the robot's sensors)
 on a flat floor for 40 s, once per operator variant:
 
-* ``0.10``: pursuit on the measured pitch, lanes compared with no tolerance
-  (``lane_tolerance = 0``);
-* ``0.11``: the defaults (``lane_tolerance`` 0.02 m, no pitch predictor);
-* ``0.11 + predictor``: the defaults with the pitch predictor
-  (``pitch_delay_links = 1``).
+* ``default``: pursuit on the measured pitch, lanes compared with no tolerance
+  (as in 0.10);
+* ``lane tolerance``: ``lane_tolerance = 0.02``;
+* ``predictor + lane tolerance``: also the pitch predictor (``pitch_delay_links = 1``).
 
 and prints, over the periods after the first 8 s (calibration and start-up): the
 largest true head pitch, the head's height range, the head's lateral range and the
 share of periods with κ_p or κ_y at the operator's clip. It also identifies the
-delay the predictor compensates from the ``0.10`` run (whose oscillation excites the
+delay the predictor compensates from the ``default`` run (whose oscillation excites the
 loop): the lag at which the head's true pitch rate best matches ``-κ_p v_c``, in
 metres of travel and in link lengths, with the regression gain.
 
@@ -47,9 +46,9 @@ goal_x = 10.0
 """
 
 VARIANTS = {
-    "0.10": {"lane_tolerance": 0.0},
-    "0.11": {},
-    "0.11 + predictor": {"pitch_delay_links": 1.0},
+    "default": {},
+    "lane tolerance": {"lane_tolerance": 0.02},
+    "predictor + lane tolerance": {"pitch_delay_links": 1.0, "lane_tolerance": 0.02},
 }
 
 
@@ -110,7 +109,7 @@ def main() -> None:
                   f"| {hy.min():+.3f} to {hy.max():+.3f} "
                   f"| {np.mean(np.abs(kp) >= kp_max - 1e-9):.0%} "
                   f"| {np.mean(np.abs(ky) >= ky_max - 1e-9):.0%} |")  # fmt: skip
-            if name == "0.10":
+            if name == "default":
                 ident.append((*identify(log, sc.period), robot.link_length))
     for seed, (lag, gain, c, link) in enumerate(ident):
         print(

@@ -88,10 +88,11 @@ def _lanes(settings: OperatorSettings) -> set[float]:
     return lanes
 
 
-def test_map_noise_alone_never_moves_the_lane():
-    assert _lanes(OperatorSettings()) == {0.0}
-    # compared with no tolerance, the same noise takes the lane off the mission's axis
-    assert _lanes(OperatorSettings(lane_tolerance=0.0)) != {0.0}
+def test_with_a_lane_tolerance_map_noise_alone_never_moves_the_lane():
+    assert _lanes(OperatorSettings(lane_tolerance=0.02)) == {0.0}
+    # compared with no tolerance (the default), the same noise takes the lane off the
+    # mission's axis
+    assert _lanes(OperatorSettings()) != {0.0}
 
 
 FLAT = """name = "flat-field"

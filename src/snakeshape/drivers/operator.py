@@ -29,14 +29,15 @@ oracle or flat) and its pose estimate, on a receding horizon:
   last distance (a Smith predictor, the delay in metres of commanded travel, not in
   time); :meth:`MapOperator.forget` clears that history when another motion has
   moved the body (local control, righting). It stops the bobbing, but on the
-  step-field tuning seeds it crossed fewer fields (the same docs section), so it is
+  step-field tuning seeds it crossed fewer fields (the same section), so it is
   not the default.
 * **Lane.** Like an operator picking a line, it drives along the straight lane
   y = const (within ``lane_range`` of the mission's axis) whose left and right wheel
   tracks see the smallest height differences (sum of squares over the known ground
-  ahead, each less ``lane_tolerance``: differences within the map's noise count as
-  none, so noise alone never moves the lane): a 180 mm step between the left and
-  right wheels tips the robot over. With
+  ahead): a 180 mm step between the left and right wheels tips the robot over. An
+  option, off by default: with ``lane_tolerance`` > 0 each difference counts less
+  that tolerance, so map noise alone never moves the lane (on the tuning seeds it
+  changed nothing measurable: docs/stepfield.md, "0.11: the operator's steering"). With
   ``lane_height_weight`` w > 0 the risk also counts w × the squared heights under the
   lane's centre line. A new lane is taken only when its risk is below
   ``lane_hysteresis`` × the current lane's (no weaving between equal lanes).
@@ -90,7 +91,7 @@ class OperatorSettings:
     behind: float = 0.3  # [m] behind the head
     replan_interval: float = 0.5  # [s]
     lane_hysteresis: float = 0.7  # a new lane must be this much less risky
-    lane_tolerance: float = 0.02  # [m] left/right differences below this count as none
+    lane_tolerance: float = 0.0  # [m] left/right differences below this count as none
     pitch_delay_links: float = 0.0  # [link lengths] of travel before κ_p pitches the head; 0: off
     stop_distance: float = 0.05  # [m] unknown ground this close ahead: creep or stop
     slow_distance: float = 0.25  # [m] unknown ground closer than this: slow down
