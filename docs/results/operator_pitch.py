@@ -1,7 +1,8 @@
 """The field operator on a flat floor: does the head bob, does the lane wander?
 
-Runs the field supervisor (automatic method, onboard knowledge, the robot's sensors)
-on a flat floor for 40 s, once per operator variant:
+Runs the scenario ``flat-field`` (the field supervisor on a flat floor for 40 s,
+automatic method, onboard knowledge, the robot's sensors) once per operator variant
+and sensor seed:
 
 * ``default``: pursuit on the measured pitch, lanes compared with no tolerance
   (as in 0.10);
@@ -22,28 +23,9 @@ about 10 s per run on one core).
 from __future__ import annotations
 
 import argparse
-import tomllib
 from dataclasses import replace
 
 import numpy as np
-
-FLAT = """name = "flat-field"
-description = "a flat floor under the field supervisor"
-robot = { preset = "t2-snake-3.1", belly_sensors = true }
-period = 0.05
-
-[terrain]
-kind = "flat"
-
-[start]
-head_position = [0.0, 0.0, 0.051]
-settle = 1.0
-
-[autonomy]
-method = "auto"
-time_limit = 40.0
-goal_x = 10.0
-"""
 
 VARIANTS = {
     "default": {},
@@ -54,9 +36,10 @@ VARIANTS = {
 
 def run(variant: dict, seed: int):  # type: ignore[no-untyped-def]
     from snakeshape.experiments.runner import run_scenario
-    from snakeshape.experiments.scenario import scenario_from_dict
+    from snakeshape.experiments.scenario import load_scenario
 
-    sc = scenario_from_dict(tomllib.loads(FLAT + f"\n[sensors]\nseed = {seed}\n"), "flat-field")
+    sc = load_scenario("flat-field")
+    sc = replace(sc, sensors=replace(sc.sensors, seed=seed))
     a = sc.autonomy
     sc = replace(sc, autonomy=replace(a, operator=replace(a.operator, **variant)))
     return sc, run_scenario(sc, None, video=False).log

@@ -1,7 +1,6 @@
 """The field operator's steering: the pitch predictor and the lane's noise tolerance."""
 
 import math
-import tomllib
 from dataclasses import replace
 
 import numpy as np
@@ -10,7 +9,7 @@ import pytest
 from snakeshape.drivers.operator import MapOperator, OperatorSettings
 from snakeshape.estimation.pose import PoseEstimate
 from snakeshape.experiments.runner import run_scenario
-from snakeshape.experiments.scenario import scenario_from_dict
+from snakeshape.experiments.scenario import load_scenario
 from snakeshape.kinematics.robot import preset_robot
 from snakeshape.kinematics.so3 import exp_so3
 from snakeshape.mapping.heightmap import FlatGround
@@ -95,25 +94,11 @@ def test_with_a_lane_tolerance_map_noise_alone_never_moves_the_lane():
     assert _lanes(OperatorSettings()) != {0.0}
 
 
-FLAT = """name = "flat-field"
-robot = { preset = "t2-snake-3.1", belly_sensors = true }
-period = 0.05
-[terrain]
-kind = "flat"
-[start]
-head_position = [0.0, 0.0, 0.051]
-settle = 1.0
-[autonomy]
-method = "auto"
-time_limit = 35.0
-goal_x = 10.0
-"""
-
-
 def _head_pitch_after(settle: float, **operator) -> np.ndarray:
-    sc = scenario_from_dict(tomllib.loads(FLAT), "flat-field")
+    sc = load_scenario("flat-field")
     a = sc.autonomy
-    sc = replace(sc, autonomy=replace(a, operator=replace(a.operator, **operator)))
+    op = replace(a.operator, **operator)
+    sc = replace(sc, autonomy=replace(a, time_limit=35.0, operator=op))
     log = run_scenario(sc, None, video=False).log
     w, x, y, z = (log.column(c) for c in ("head_qw", "head_qx", "head_qy", "head_qz"))
     pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
