@@ -343,17 +343,17 @@ def test_two_stuck_points_no_single_part_covers_are_freed_at_once():
 
 
 def test_a_body_turned_round_has_not_crossed_when_its_tail_has():
-    """The mission's check reads the rearmost believed point, not the tail point: a
-    righting motion can leave the head behind the tail (seen in the twin, the body
-    swung round by 2 rad), and such a body has not crossed."""
-    from snakeshape.drivers.field import rearmost_x
+    """A righting motion can leave the head behind the tail (seen in the twin: the body
+    swung round by 2 rad); such a body has not crossed, whatever its tail's x."""
+    from snakeshape.drivers.field import tail_past
     from snakeshape.kinematics.robot import forward_kinematics
     from snakeshape.kinematics.so3 import exp_so3
 
     q = np.zeros(ROBOT.n_joints)
     ahead = forward_kinematics(ROBOT, q, np.zeros(3), np.eye(3))
-    assert rearmost_x(ahead) == pytest.approx(ahead.points[-1, 0])
-    assert rearmost_x(ahead) == pytest.approx(-18 * ROBOT.link_length)
+    tail = float(ahead.points[-1, 0])
+    assert tail == pytest.approx(-18 * ROBOT.link_length)
+    assert tail_past(ahead, tail - 0.01) and not tail_past(ahead, tail + 0.01)
     round_ = forward_kinematics(ROBOT, q, np.zeros(3), exp_so3(np.array([0.0, 0.0, 2.0])))
     assert round_.points[-1, 0] > 0.5  # the tail is ahead of the head
-    assert rearmost_x(round_) == pytest.approx(0.0, abs=1e-9)  # the head is the rearmost
+    assert not tail_past(round_, 0.0)

@@ -37,9 +37,9 @@ shape (Eq. 17). A run that righted itself and crossed counts as crossed.
 
 The supervisor is an explicit state machine (:class:`State`), one
 :meth:`FieldSupervisor.decide` per period. Its goal is a mission, the x (in the
-frame the run started in) that all of the believed body must pass (for a body
-heading along +x, its tail: :func:`rearmost_x`); whether the run really crossed is
-judged afterwards from ground truth, in evaluation.
+frame the run started in) that the believed tail must pass, with the body heading on
+(:func:`tail_past`); whether the run really crossed is judged afterwards from ground
+truth, in evaluation.
 """
 
 from __future__ import annotations
@@ -85,8 +85,8 @@ __all__ = [
     "classify_failure",
     "estimate_contacts",
     "link_contacts",
-    "rearmost_x",
     "support_check",
+    "tail_past",
 ]
 
 
@@ -108,12 +108,12 @@ class Episode:
     t: float
 
 
-def rearmost_x(body: BodyPose) -> float:
-    """The smallest x of the body's joint points: the mission is done when all of the
-    body is past the goal. For a body heading along +x that is the tail; a body that
-    righting turned round (its head behind its tail) has not crossed when its tail
-    has."""
-    return float(np.min(body.points[:, 0]))
+def tail_past(body: BodyPose, x: float) -> bool:
+    """The believed body has crossed ``x``: its tail point is past it and the body heads
+    forward (its head point ahead of its tail point). Righting can turn a body round;
+    its tail is then ahead of its head, and it has not crossed when its tail has."""
+    tail, head = float(body.points[-1, 0]), float(body.points[0, 0])
+    return tail > x and head > tail
 
 
 def link_contacts(robot: RobotParams, belly_forces: np.ndarray | None,
@@ -353,9 +353,9 @@ class FieldSupervisor:
         self.travel.update(b.pose.position, b.pose.rotation, self._v * self.period)
         self._v = 0.0
         roll, pose = self._observe(t, reading, b)
-        # the body as the robot believes it (FK of the joint angles at the estimated head
-        # pose), all of it past the goal by the allowance for its own drift
-        if self.state != State.RIGHTING and rearmost_x(pose) > self._goal_with_allowance(b):
+        # the tail as the robot believes it (FK of the joint angles at the estimated head
+        # pose), past the goal by the allowance for its own drift, the body heading on
+        if self.state != State.RIGHTING and tail_past(pose, self._goal_with_allowance(b)):
             self.events.append(Event(t, EventKind.CROSSED))
             self._finish(Outcome.CROSSED, None)
             return None
