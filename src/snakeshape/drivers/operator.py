@@ -35,8 +35,8 @@ oracle or flat) and its pose estimate, on a receding horizon:
   y = const (within ``lane_range`` of the mission's axis) whose left and right wheel
   tracks see the smallest height differences (sum of squares over the known ground
   ahead): a 180 mm step between the left and right wheels tips the robot over. An
-  option, off by default: with ``lane_tolerance`` > 0 each difference counts less
-  that tolerance, so map noise alone never moves the lane (on the tuning seeds it
+  option, off by default: with ``lane_tolerance`` > 0 each difference is first
+  reduced by that tolerance, so map noise alone never moves the lane (on the tuning seeds it
   changed nothing measurable: docs/stepfield.md, "0.11: the operator's steering"). With
   ``lane_height_weight`` w > 0 the risk also counts w × the squared heights under the
   lane's centre line. A new lane is taken only when its risk is below
