@@ -1,14 +1,17 @@
-"""Per-seed comparison of the variants in a tuning ``trials.csv`` against a base variant.
+"""Per-seed comparison of the variants in tuning ``trials.csv`` files against a base variant.
 
-The file has one row per run (``family``, ``variant``, ``seed``, ``outcome``, ``cause``,
-as ``docs/results/operator-tuning/trials.csv``). For every variant but the base, per
+Each file has one row per run (``family``, ``variant``, ``seed``, ``outcome``, ``cause``,
+as ``docs/results/operator-tuning/trials.csv``); the files are read together, so the
+base's runs are kept once (0.10's in ``docs/results/wheel-limit-tuning/trials.csv``,
+variant ``wheel_speed_limit 10 rad/s``). For every variant but the base, per
 family and pooled: fields crossed, seeds gained and lost against the base (exact
 McNemar p, Newcombe interval of the difference), the failures by cause, and the
 verdict of the adoption rule used here since 0.9: more seeds gained than lost,
 pooled, and no family more than ``--max-loss`` seeds worse.
 
-Run: ``python docs/results/compare_variants.py docs/results/operator-tuning/trials.csv
-[--base 0.10]``
+Run: ``python docs/results/compare_variants.py docs/results/wheel-limit-tuning/trials.csv
+docs/results/operator-tuning/trials.csv`` (the base's name is the default of ``--base``;
+variants of other files, here 0.10's no-limit arm, are compared too).
 """
 
 from __future__ import annotations
@@ -22,18 +25,19 @@ from snakeshape.experiments.stats import paired_comparison
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("trials")
-    ap.add_argument("--base", default="0.10")
+    ap.add_argument("trials", nargs="+")
+    ap.add_argument("--base", default="wheel_speed_limit 10 rad/s")
     ap.add_argument("--max-loss", type=int, default=3)
     a = ap.parse_args()
     runs: dict[tuple[str, str], dict[int, bool]] = defaultdict(dict)
     causes: dict[tuple[str, str], Counter] = defaultdict(Counter)
-    with open(a.trials, newline="") as f:
-        for r in csv.DictReader(f):
-            key = (r["variant"], r["family"])
-            runs[key][int(r["seed"])] = r["outcome"] == "crossed"
-            if r["outcome"] != "crossed":
-                causes[key][r["cause"] or r["outcome"]] += 1
+    for path in a.trials:
+        with open(path, newline="") as f:
+            for r in csv.DictReader(f):
+                key = (r["variant"], r["family"])
+                runs[key][int(r["seed"])] = r["outcome"] == "crossed"
+                if r["outcome"] != "crossed":
+                    causes[key][r["cause"] or r["outcome"]] += 1
     variants = sorted({v for v, _ in runs} - {a.base})
     for v in variants:
         print(f"## {v} against {a.base}")

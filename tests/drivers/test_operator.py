@@ -100,15 +100,13 @@ def _head_pitch_after(settle: float, **operator) -> np.ndarray:
     op = replace(a.operator, **operator)
     sc = replace(sc, autonomy=replace(a, time_limit=35.0, operator=op))
     log = run_scenario(sc, None, video=False).log
-    w, x, y, z = (log.column(c) for c in ("head_qw", "head_qx", "head_qy", "head_qz"))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    return pitch[log.column("t") > settle]
+    return log.head_pitch()[log.column("t") > settle]
 
 
 def test_the_predictor_stops_the_head_bobbing_on_a_flat_floor():
     """Closed loop in the twin (onboard knowledge, datasheet sensors): pursuit on the
-    measured pitch alone (the default) oscillates with a growing amplitude (0.35 rad
-    after 40 s); with the predictor the head stays within 0.15 rad of level
-    (measured: 0.07 rad)."""
+    measured pitch alone (the default) oscillates (0.34-0.39 rad, a period of about
+    7 s); with the predictor the head stays within 0.15 rad of level (measured:
+    0.06-0.07 rad; ``docs/results/operator_pitch.py``)."""
     assert np.max(np.abs(_head_pitch_after(8.0, pitch_delay_links=1.0))) < 0.15
     assert np.max(np.abs(_head_pitch_after(8.0))) > 0.2

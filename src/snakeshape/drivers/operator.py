@@ -164,6 +164,8 @@ class MapOperator:
         """The head pitch [rad] (nose up positive) still to come from the κ_p commanded
         over the last ``pitch_delay_links`` link lengths of commanded travel."""
         left, total = self._delay, 0.0
+        if left <= 0.0:  # the option is off
+            return 0.0
         n = min(self._n_hist, _HISTORY)
         for i in range(n):
             j = (self._n_hist - 1 - i) % _HISTORY

@@ -255,6 +255,14 @@ class MemoryLog(PeriodLog):
         j = self.index[first]
         return self.data[: self.n, j : j + width]
 
+    def head_pitch(self) -> np.ndarray:
+        """The head link's true pitch per period [rad], nose up positive: the angle of its
+        x axis above the horizontal, from the logged head quaternion (NaN without one)."""
+        q = self.block("head_qw", 4)
+        n = np.sqrt(np.sum(q * q, axis=1))
+        w, x, y, z = (q[:, k] / n for k in range(4))
+        return np.arcsin(np.clip(2.0 * (x * z - w * y), -1.0, 1.0))
+
     def body_points(self, row: int) -> np.ndarray:
         """World positions of head point, joints and tail at ``row`` (from FK of the log)."""
         from snakeshape.kinematics.robot import forward_kinematics
