@@ -1,8 +1,8 @@
 """The field operator's steering: does the head bob, does the lane wander, what does it cost?
 
-Default: runs the scenario ``flat-field`` (the field supervisor on a flat floor for
-40 s, automatic method, onboard knowledge, the robot's sensors) once per operator
-variant and sensor seed:
+Default: runs the scenario ``flat-field`` (the field supervisor on a flat floor until
+its tail passes the goal, about 38 s; automatic method, onboard knowledge, the robot's
+sensors) once per operator variant and sensor seed:
 
 * ``default``: pursuit on the measured pitch, lanes compared with no tolerance
   (as in 0.10);

@@ -105,7 +105,7 @@ def _head_pitch_after(settle: float, **operator) -> np.ndarray:
 
 def test_the_predictor_stops_the_head_bobbing_on_a_flat_floor():
     """Closed loop in the twin (onboard knowledge, datasheet sensors): pursuit on the
-    measured pitch alone (the default) oscillates (0.34-0.39 rad, a period of about
+    measured pitch alone (the default) oscillates (0.34-0.36 rad, a period of about
     7 s); with the predictor the head stays within 0.15 rad of level (measured:
     0.06-0.07 rad; ``docs/results/operator_pitch.py``)."""
     assert np.max(np.abs(_head_pitch_after(8.0, pitch_delay_links=1.0))) < 0.15
