@@ -56,6 +56,24 @@ def test_points_no_part_can_cover(robot):
         plan_recovery(robot, np.zeros(17), [], FAST)
 
 
+def test_tail_parts_come_after_every_part_with_a_trailing_part(robot):
+    """With ``tail_parts``, near the tail the candidates with a trailing part are
+    previewed first and the parts ending at the tail wheel follow."""
+    s = PlannerSettings(spans=(4, 3), heights=(0.25,), tail_parts=True)
+    plans = plan_recovery(robot, np.zeros(17), [StuckPoint(6, 7, (13,), 40.0)], s)
+    passing = [p.part.tail for p in plans if p.passed]  # these keep the candidates' order
+    assert any(passing) and not all(passing) and passing == sorted(passing)
+    # a stuck point under the last two links: only tail parts cover it, and the
+    # stuck joint 17 is a deforming joint of theirs
+    only = plan_recovery(robot, np.zeros(17), [StuckPoint(8, 9, (17,), 40.0)], s)
+    assert only and all(p.part.tail and p.part.rear_wheel == 9 for p in only)
+    # off (the default): no candidate ends at the tail wheel
+    off = replace(s, tail_parts=False)
+    near = plan_recovery(robot, np.zeros(17), [StuckPoint(6, 7, (13,), 40.0)], off)
+    assert near and not any(p.part.tail for p in near)
+    assert plan_recovery(robot, np.zeros(17), [StuckPoint(8, 9, (17,), 40.0)], off) == []
+
+
 def test_paper_plan(robot):
     p = paper_plan(robot, StuckPoint(4, 5, (9, 10), 40.0))
     assert (p.part.front_wheel, p.part.rear_wheel) == (3, 7)

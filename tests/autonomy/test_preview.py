@@ -62,7 +62,7 @@ def test_preview_flags_bad_settings(robot):
     "patch, needle",
     [
         ("[deforming]\nfront_wheel = 3\nrear_wheel = 4\n", "at least 6 joints"),
-        ("[deforming]\nfront_wheel = 3\nrear_wheel = 9\n", "tail wheel"),
+        ("[deforming]\nfront_wheel = 3\nrear_wheel = 10\n", "tail wheel"),
         ("[deforming]\nfront_wheel = 3\n", "rear_wheel"),
         ("[deforming]\nfront_wheel = 3\nrear_wheel = 7\n[local]\nk_v = 4.0\n", "k_v"),
         ("[deforming]\nfront_wheel = 3\nrear_wheel = 7\n[initial_joint_angles]\n8 = 3.0\n",

@@ -198,7 +198,8 @@ def test_a_preview_spec_with_further_parts(tmp_path):
     base = TWO_PARTS.read_text()
     for old, new, needle in [
         ("front_wheel = 5", "front_wheel = 4", "more_parts: deforming parts must be disjoint"),
-        ("rear_wheel = 8", "rear_wheel = 9", "more_parts[0]: rear_wheel must be in"),
+        ("rear_wheel = 8", "rear_wheel = 10", "more_parts[0]: rear_wheel must be in"),
+        ("rear_wheel = 8", "rear_wheel = 9", "one-part control only"),
         ("target_point = [0.0, 0.0, 0.15]", "target_point = [0.0, 0.15]", "more_parts[0]"),
         ("\n[[more_parts]]\n", "\n[zz]\n", "more_parts must be an array of tables"),
     ]:

@@ -62,6 +62,40 @@ def test_leading_part_frozen_and_trailing_follows(robot):
     assert np.all(cmd.wheel_speeds[:2] == 0.0)
 
 
+def test_tail_part_slides_its_tail_point_one_wheel_pitch(robot):
+    """A part ending at the tail wheel (5-9): in T the tail point slides 2l forward along
+    the body to joint 16's place (Eq. 12-16 with the tail point as control point), the
+    arch rises, the leading part stays, every command is finite and within the limits;
+    Eq. 17 then takes the shape back into shape shift without a jump."""
+    from snakeshape.kinematics.robot import forward_kinematics
+
+    ctl = SnakeController(robot, dt=0.05)
+    part = DeformingPart(robot, 5, 9)
+    before = forward_kinematics(robot, ctl.psi_cmd).points
+    ctl.start_local(part, LocalSettings(target_point=(0.3, 0.0, 0.15), switch_back_after=None))
+    for _ in range(240):  # T = 10 s and 2 s more
+        cmd = ctl.step(ctl.psi_cmd)
+        assert np.all(np.abs(cmd.joint_targets) <= robot.joint_limits)
+        assert np.all(np.isfinite(cmd.wheel_speeds))
+        assert np.all(cmd.wheel_speeds[: part.front_wheel - 1] == 0.0)
+    after = forward_kinematics(robot, ctl.psi_cmd).points
+    np.testing.assert_array_equal(cmd.joint_targets[part.leading_joints()], 0.0)
+    np.testing.assert_allclose(after[18], before[16], atol=5e-3)
+    assert after[part.middle_joint, 2] > 0.1  # the arch (about 0.16 m)
+    held = ctl.psi_cmd.copy()
+    ctl.resume_shape_shift()
+    np.testing.assert_allclose(
+        joint_angles(ctl.shape_shift.track, robot, ctl.s_head), held, atol=1e-12
+    )
+
+
+def test_several_parts_refuse_a_tail_part(robot):
+    from snakeshape.control.multi_part import check_parts
+
+    with pytest.raises(SnakeshapeError, match="one-part control only"):
+        check_parts([DeformingPart(robot, 1, 4), DeformingPart(robot, 5, 9)])
+
+
 def test_refuses_target_below_base(robot):
     ctl = SnakeController(robot)
     with pytest.raises(SnakeshapeError, match="target_point z"):
@@ -186,7 +220,7 @@ def _bent_local(robot, part, settings, backend):
     return ctl
 
 
-@pytest.mark.parametrize("wheels", [(3, 7), (1, 4), (5, 8)])
+@pytest.mark.parametrize("wheels", [(3, 7), (1, 4), (5, 8), (5, 9)])
 def test_rollout_equals_stepping(robot, wheels):
     """rollout_local commands what as many step(psi_cmd) calls command, on either backend,
     and leaves the controller where they leave it."""

@@ -13,7 +13,7 @@ from snakeshape.errors import SnakeshapeError
 from snakeshape.kinematics.deforming import DeformingPart, jacobian_derivative, part_state
 
 H = 1e-6
-PARTS = [(3, 7), (1, 4), (2, 8), (5, 8)]
+PARTS = [(3, 7), (1, 4), (2, 8), (5, 8), (5, 9)]  # (5, 9): a tail part
 
 
 def _fd(f, q):

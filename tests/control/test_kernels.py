@@ -24,6 +24,7 @@ CASES = [
     ((3, 7), LocalSettings()),
     ((2, 8), LocalSettings(weights=EvaluationWeights(1.5, 1e-3, 2.0), T=5.0)),
     ((1, 5), LocalSettings(extra_targets=((5, (0.1, 0.02, 0.2)),), gain=(5, 6, 7, 8, 9, 10))),
+    ((5, 9), LocalSettings(target_point=(0.3, 0.0, 0.15))),  # a tail part
 ]
 
 
@@ -63,12 +64,12 @@ def test_backends_agree(robot, ab, settings):
         assert pytest.approx(x.V2, rel=1e-8) == y.V2
 
 
-@pytest.mark.parametrize("ab", [(3, 7), (2, 8), (1, 5)])
+@pytest.mark.parametrize("ab", [(3, 7), (2, 8), (1, 5), (5, 9), (2, 9)])
 def test_chain_and_jacobian_match_part_state(robot, ab):
     part = DeformingPart(robot, *ab)
     for q in _configs(part, 1)[1]:
         st = part_state(part, q)
-        ch = _kernels.chain(q, robot.link_length)
+        ch = _kernels.chain(q, robot.link_length, float(part.tail))
         for f in ("r", "axes", "frames", "p", "R"):
             np.testing.assert_allclose(getattr(ch, f), getattr(st, f), atol=TOL, err_msg=f)
         np.testing.assert_allclose(_kernels.jacobian(ch), st.J, atol=TOL)
@@ -94,7 +95,7 @@ def test_pose_error_and_pinv_match_numpy(robot, ab, settings):
     ctl = LocalController(part, settings, q0, backend="numpy")
     for k, q in enumerate(configs):
         t = 1.5 * k
-        st, ch = part_state(part, q), _kernels.chain(q, robot.link_length)
+        st, ch = part_state(part, q), _kernels.chain(q, robot.link_length, float(part.tail))
         e, nu = pose_error(st, ctl.trajectory.at(t), settings.K)
         rec = _kernels.make_trajectory(ctl.trajectory)
         ke = _kernels.pose_error(ch, _kernels.target_at(rec, t), settings.K)
@@ -119,7 +120,7 @@ def test_evaluation_matches_evaluate(robot, ab, settings):
     s = LocalSettings(**{**settings.__dict__, "weights": w})
     ctl, params, _, targets = _kernel_inputs(part, s, q0)
     for q in configs:
-        st, ch = part_state(part, q), _kernels.chain(q, robot.link_length)
+        st, ch = part_state(part, q), _kernels.chain(q, robot.link_length, float(part.tail))
         pv = damped_pinv(st.J, s.sigma_eps, s.damping_max)
         a = evaluate(st, q, part.middle_index, s.target_point, w, extra_targets=ctl.extra_targets,
                      pinv=(pv.G, pv.V2, pv.V2_damped))  # fmt: skip

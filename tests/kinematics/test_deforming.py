@@ -7,7 +7,7 @@ from snakeshape.kinematics.robot import forward_kinematics
 from snakeshape.kinematics.so3 import log_so3
 
 H = 1e-6
-PARTS = [(3, 7), (1, 4), (2, 8), (4, 7), (5, 8)]
+PARTS = [(3, 7), (1, 4), (2, 8), (4, 7), (5, 8), (5, 9), (6, 9), (2, 9)]  # 9: tail parts
 
 
 def _configs(part, count=8, seed=0):
@@ -19,12 +19,23 @@ def _configs(part, count=8, seed=0):
 def test_paper_part(robot):
     p = DeformingPart(robot, 3, 7)
     assert (p.first_joint, p.last_joint, p.n_c, p.middle_joint) == (6, 14, 9, 10)
+    assert not p.tail and (p.rear_point, p.n_links) == (14, 8)
+
+
+def test_tail_part(robot):
+    """Wheels 5-9 end at the tail wheel: joints 10-17 deform, the tail point is the
+    control point, no joint trails; the middle joint lies half way to the tail point."""
+    p = DeformingPart(robot, 5, 9)
+    assert p.tail and (p.first_joint, p.last_joint, p.n_c) == (10, 17, 8)
+    assert (p.rear_point, p.n_links, p.middle_joint) == (18, 8, 14)
+    assert p.trailing_joints() == slice(17, 17)
 
 
 @pytest.mark.parametrize(
     "a, b, needle",
     [(3, 4, "at least 6 joints"), (3, 5, "at least 6 joints"), (0, 5, "front_wheel"),
-     (3, 9, "tail wheel"), (3, 12, "rear_wheel"), (2.0, 6, "integer")],
+     (7, 9, "at least 6 joints"), (3, 10, "tail wheel"), (3, 12, "rear_wheel"),
+     (2.0, 6, "integer")],
 )  # fmt: skip
 def test_invalid_parts(robot, a, b, needle):
     with pytest.raises(SnakeshapeError, match=needle):
@@ -45,6 +56,8 @@ def test_fk_matches_whole_body_fk(robot, ab):
     np.testing.assert_allclose(
         world, pose.points[part.first_joint : part.last_joint + 1], atol=1e-12
     )
+    # the control point: joint 2b, or the tail point for a tail part
+    np.testing.assert_allclose(ob + Rb @ st.p, pose.points[part.rear_point], atol=1e-12)
     # Σ_end: x along link 2b+1 toward the tail
     R_end_world = Rb @ st.R
     np.testing.assert_allclose(R_end_world, pose.link_rotations[part.last_joint] @ F, atol=1e-12)

@@ -64,6 +64,9 @@ class PlannerSettings:
     end_wheel_reach: float = 0.08  # [m] an end wheel this close above ground supports the arch
     terrain_check: bool = True  # flag plans that press the body outside the arch into the ground
     multi_part: bool = True  # several disjoint parts where no single arch passes
+    #: parts ending at the tail wheel (no trailing part), previewed after every other
+    #: candidate. Off by default: measured in docs/method.md §4, "Tail parts"
+    tail_parts: bool = False
     max_multi_candidates: int = 8
     #: target-trajectory durations T [s] (Eq. 15) tried per candidate, shortest first:
     #: the first whose preview passes is kept; () tries ``base.T`` only (the paper's
@@ -197,15 +200,18 @@ def stuck_joint(point: StuckPoint) -> int:
 
 
 def _covering_parts(
-    robot: RobotParams, points: Sequence[StuckPoint], span: int
+    robot: RobotParams, points: Sequence[StuckPoint], span: int, tail: bool = True
 ) -> list[DeformingPart]:
+    """Parts of ``span`` wheel pitches covering every point (``tail``: parts may end at
+    the tail wheel)."""
     n = robot.n_wheels
     lo = min(p.front_wheel for p in points)
     hi = max(p.rear_wheel for p in points)
     parts = []
-    for a in range(max(1, hi - span), min(lo, n - 1 - span) + 1):
+    top = n if tail else n - 1  # the tail wheel ends a tail part (no trailing part)
+    for a in range(max(1, hi - span), min(lo, top - span) + 1):
         b = a + span
-        if a <= lo and hi <= b and b <= n - 1:
+        if a <= lo and hi <= b and b <= top:
             parts.append(DeformingPart(robot, a, b))
     # the stuck interval as close to the middle as possible first; on a tie, the part
     # reaching further back (as the paper's wheels 3-7 for a stuck point at 4-5)
@@ -275,7 +281,7 @@ def evaluate_plan(
     parts = res.parts
     joints = [
         stuck_joint(p) for p in points
-        if any(q.first_joint < stuck_joint(p) < q.last_joint for q in parts)
+        if any(q.first_joint < stuck_joint(p) < q.rear_point for q in parts)
     ]  # fmt: skip
     if not joints:
         lift = 0.0
@@ -350,32 +356,38 @@ def plan_recovery(
     tried = 0
     chk = _support(s, support)
     ter = terrain if s.terrain_check else None
-    for span in s.spans:
-        for part in _covering_parts(robot, points, span):
-            for h in s.heights:
-                key = plan_key((part,), h)
-                if key in banned or tried >= s.max_candidates:
-                    continue
-                tried += 1
-                fwd, lift = _directions(robot, part, psi, up if s.world_up else None)
-                chord = (part.n_c - 3) * l  # the part after the pull shortens it by 2l
+    # parts ending at the tail wheel come after every other candidate: they serve
+    # stuck points no part with a trailing part covers or frees
+    candidates = [p for span in s.spans for p in _covering_parts(robot, points, span, False)]
+    if s.tail_parts:
+        candidates += [
+            p for span in s.spans for p in _covering_parts(robot, points, span) if p.tail
+        ]
+    for part in candidates:
+        for h in s.heights:
+            key = plan_key((part,), h)
+            if key in banned or tried >= s.max_candidates:
+                continue
+            tried += 1
+            fwd, lift = _directions(robot, part, psi, up if s.world_up else None)
+            chord = (part.n_links - 2) * l  # the part after the pull shortens it by 2l
 
-                def at(frac: float, fwd=fwd, lift=lift, chord=chord, h=h) -> tuple:
-                    return tuple(float(c) for c in fwd * (frac * chord) + lift * h)
+            def at(frac: float, fwd=fwd, lift=lift, chord=chord, h=h) -> tuple:
+                return tuple(float(c) for c in fwd * (frac * chord) + lift * h)
 
-                extras = (
-                    tuple(
-                        (j, at((j - part.first_joint) / (part.n_c - 1)))
-                        for j in (stuck_joint(p) for p in points)
-                        if part.first_joint < j < part.last_joint and j != part.middle_joint
-                    )
-                    if (len(points) > 1 or s.extra_single)
-                    else ()
+            extras = (
+                tuple(
+                    (j, at((j - part.first_joint) / part.n_links))
+                    for j in (stuck_joint(p) for p in points)
+                    if part.first_joint < j < part.rear_point and j != part.middle_joint
                 )
-                ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
-                # keyed by the candidate's height, as ``exclude`` is (the target's z
-                # differs from it where the lift is not along Σ_base z)
-                plans.append(_fastest_plan(robot, psi, part, ls, points, s, chk, key,
+                if (len(points) > 1 or s.extra_single)
+                else ()
+            )
+            ls = replace(s.base, target_point=at(0.5), extra_targets=extras)
+            # keyed by the candidate's height, as ``exclude`` is (the target's z
+            # differs from it where the lift is not along Σ_base z)
+            plans.append(_fastest_plan(robot, psi, part, ls, points, s, chk, key,
                                            terrain=ter))  # fmt: skip
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
@@ -408,7 +420,7 @@ def _part_choices(
 ) -> list[tuple[DeformingPart, ...]]:  # fmt: skip
     """Disjoint parts, one covering each group, best centred first (at most ``limit``)."""
     options = [
-        [p for span in sorted(set(spans) | {3}) for p in _covering_parts(robot, g, span)]
+        [p for span in sorted(set(spans) | {3}) for p in _covering_parts(robot, g, span, False)]
         for g in groups
     ]
     out: list[tuple[tuple[float, int], tuple[DeformingPart, ...]]] = []
@@ -541,7 +553,7 @@ def _directions(
     """
     pose = forward_kinematics(robot, psi)  # head frame
     Rb = pose.link_rotations[part.first_joint - 1] @ F_BASE
-    chord = Rb.T @ (pose.points[part.last_joint] - pose.points[part.first_joint])
+    chord = Rb.T @ (pose.points[part.rear_point] - pose.points[part.first_joint])
     fwd = chord / max(float(np.linalg.norm(chord)), 1e-9)
     u = Rb.T @ (np.array([0.0, 0.0, 1.0]) if up is None else np.asarray(up, dtype=float))
     u = u - (u @ fwd) * fwd

@@ -75,9 +75,11 @@ PARAMS_DTYPE = np.dtype(
         ("sigma_eps", "f8"),
         ("damping_max", "f8"),
         ("speed_limit", "f8"),
+        ("tail", "f8"),
     ]
 )
-"""Constants of one controller: link length, gains, weights, damping, speed limit."""
+"""Constants of one controller: link length, gains, weights, damping, speed limit, and
+whether the part ends at the tail point (1) or at its last joint (0)."""
 
 TRAJECTORY_DTYPE = np.dtype(
     [
@@ -107,12 +109,14 @@ def make_params(
     sigma_eps: float,
     damping_max: float,
     speed_limit: float,
+    tail: bool = False,
 ) -> np.ndarray:
-    """A one-element :data:`PARAMS_DTYPE` array."""
+    """A one-element :data:`PARAMS_DTYPE` array (``tail``: a tail part's chain)."""
     p = np.zeros(1, PARAMS_DTYPE)
     p["link_length"], p["K"], p["k_v"] = link_length, K, k_v
     p["a1"], p["a2"], p["a3"], p["psi_th"] = a1, a2, a3, psi_th
     p["sigma_eps"], p["damping_max"], p["speed_limit"] = sigma_eps, damping_max, speed_limit
+    p["tail"] = 1.0 if tail else 0.0
     return p
 
 
@@ -201,6 +205,7 @@ class Step(NamedTuple):
     r: np.ndarray
     axes: np.ndarray
     frames: np.ndarray
+    p: np.ndarray  # the control point
     J: np.ndarray
     V: float
     V1: float
@@ -330,8 +335,9 @@ def _phase(t, T):
 
 
 @njit(cache=True)
-def chain(psi, link_length):
-    """Joint positions, axes and frames of the part (Eq. 6; ``part_state``)."""
+def chain(psi, link_length, tail=0.0):
+    """Joint positions, axes and frames of the part (Eq. 6; ``part_state``); ``tail``
+    non-zero: the control point is one link past the last joint (a tail part)."""
     n = psi.size
     l = link_length
     r = np.zeros((n, 3))
@@ -359,7 +365,8 @@ def chain(psi, link_length):
         rx += l * B[0, 0]
         ry += l * B[1, 0]
         rz += l * B[2, 0]
-    return Chain(r, axes, frames, r[n - 1].copy(), frames[n - 1].copy())
+    p = np.array([rx, ry, rz]) if tail != 0.0 else r[n - 1].copy()
+    return Chain(r, axes, frames, p, frames[n - 1].copy())
 
 
 @njit(cache=True)
@@ -517,14 +524,14 @@ def control_law(G, J, nu, eta, k_v, speed_limit):
 def local_step(psi, params, trajectory, targets, t):
     """One local-control step at configuration ``psi`` and time ``t`` since the switch."""
     prm = params[0]
-    ch = chain(psi, prm.link_length)
+    ch = chain(psi, prm.link_length, prm.tail)
     J = jacobian(ch)
     err = pose_error(ch, target_at(trajectory, t), prm.K.copy())
     pv = damped_pinv(J, prm.sigma_eps, prm.damping_max)
     ev = evaluation(psi, ch, J, pv, params, targets)
     law = control_law(pv.G, J, err.nu, ev.grad, prm.k_v, prm.speed_limit)
-    return Step(law.u, law.u_ctrl, law.u_evl, err.e, ch.r, ch.axes, ch.frames, J, ev.V, ev.V1,
-                ev.V2, ev.V3, ev.d_c, pv.sigma_min, pv.damping, law.speed_scale,
+    return Step(law.u, law.u_ctrl, law.u_evl, err.e, ch.r, ch.axes, ch.frames, ch.p, J, ev.V,
+                ev.V1, ev.V2, ev.V3, ev.d_c, pv.sigma_min, pv.damping, law.speed_scale,
                 law.peak)  # fmt: skip
 
 
@@ -619,7 +626,7 @@ def local_rollout(psi_cmd, lo, n_c, params, trajectory, targets, k0, dt, band, r
         u[i] = o.u
         limited += _command_period(cur, new, o.u, los, ncs, follow, trail[i], dt, band, rate, lim)
         psi[i + 1] = cur
-    ch = chain(cur[lo : lo + n_c].copy(), params[0].link_length)
+    ch = chain(cur[lo : lo + n_c].copy(), params[0].link_length, params[0].tail)
     height[N] = ch.r[mid, 2] - ch.r[0, 2]
     return Rollout(psi, err, d_c, V, V2, smin, u, scale, height, limited, True)
 

@@ -157,7 +157,7 @@ class LocalController:
         self.part = part
         self.settings = settings
         psi0 = np.asarray(psi_c0, dtype=float)
-        self.trajectory = TargetTrajectory(part_state(part, psi0), settings.T)
+        self.trajectory = TargetTrajectory(part_state(part, psi0), settings.T, part.tail)
         self._K = settings.K
         self._target = np.asarray(settings.target_point, dtype=float)
         self._speed_limit = part.robot.joint_speed_limit
@@ -181,7 +181,7 @@ class LocalController:
             #: the compiled kernel's inputs (params, trajectory, targets), built once
             self.kernel_inputs = (_kernels.make_params(
                 part.robot.link_length, self._K, settings.k_v, w.a1, w.a2, w.a3, w.psi_th,
-                settings.sigma_eps, settings.damping_max, self._speed_limit,
+                settings.sigma_eps, settings.damping_max, self._speed_limit, part.tail,
             ), _kernels.make_trajectory(self.trajectory), _kernels.make_targets(
                 [part.middle_index] + [k for k, _ in self.extra_targets],
                 [self._target] + [p for _, p in self.extra_targets],
@@ -191,7 +191,7 @@ class LocalController:
         o = _kernels.local_step(psi_c, *self.kernel_inputs, t)
         if not math.isfinite(o.peak):
             raise SnakeshapeError("local control produced a non-finite joint speed")
-        st = PartState(o.r, o.axes, o.frames, o.r[-1], o.frames[-1], o.J)
+        st = PartState(o.r, o.axes, o.frames, o.p, o.frames[-1], o.J)
         return LocalStep(o.u, o.error, st, o.V, o.V1, o.V2, o.V3, o.d_c, o.sigma_min,
                          o.damping, o.speed_scale, o.u_ctrl, o.u_evl)  # fmt: skip
 

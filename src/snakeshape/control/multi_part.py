@@ -61,6 +61,12 @@ def check_parts(parts: Sequence[DeformingPart]) -> tuple[DeformingPart, ...]:
             raise SnakeshapeError(f"parts must be DeformingPart values, got {p!r}")
         if p.robot != ps[0].robot:
             raise SnakeshapeError("the deforming parts were made for different robots")
+    if len(ps) > 1 and any(p.tail for p in ps):
+        raise SnakeshapeError(
+            "a part ending at the tail wheel (wheels "
+            + ", ".join(f"{p.front_wheel}-{p.rear_wheel}" for p in ps if p.tail)
+            + ") is for one-part control only, not several parts at once"
+        )
     for prev, nxt in zip(ps, ps[1:], strict=False):
         if nxt.front_wheel <= prev.rear_wheel:
             raise SnakeshapeError(

@@ -2,11 +2,11 @@
 
 At t = 0, in Σ_base: ``p0`` = rear-end joint 2b, ``p_mid`` = joint 2b-1,
 ``p_end`` = joint 2b-2; ``R0`` = Σ_end, ``R_end`` = the frame at joint 2b-2 built
-like Σ_end. With τ = 2t/T (Eq. 15) the position is piecewise linear
-p0 → p_mid → p_end (Eq. 13); the orientation moves along the geodesic
-``R_d = R0 exp(σ[φ]x)``, φ = log(R0^T R_end)^∨, σ = min(t/T, 1): the SO(3) form of
-Eq. 14's linear interpolation. The rear end slides forward along the original body
-by one wheel pitch (2l) in T.
+like Σ_end (a tail part: the tail point, joints 2n-1 and 2n-2). With τ = 2t/T
+(Eq. 15) the position is piecewise linear p0 → p_mid → p_end (Eq. 13); the
+orientation moves along the geodesic ``R_d = R0 exp(σ[φ]x)``, φ = log(R0^T R_end)^∨,
+σ = min(t/T, 1): the SO(3) form of Eq. 14's linear interpolation. The rear end slides
+forward along the original body by one wheel pitch (2l) in T.
 
 The feed-forward (ṗ_d, ω_d) jumps at τ = 1 and τ = 2, and a control period that
 starts there must use the segment that follows: a clock a round-off short of a
@@ -50,14 +50,17 @@ class TargetPoint(NamedTuple):
 class TargetTrajectory:
     """Eq. 12-16 recorded from the part's configuration at the switch."""
 
-    def __init__(self, state: PartState, T: float):
+    def __init__(self, state: PartState, T: float, tail: bool = False):
+        """``tail``: the part ends at the tail point (``state.p`` one link past the last
+        joint): p0 is the tail point, p_mid joint 2n-1, p_end joint 2n-2."""
         self.T = require_positive("T", T)
-        r = state.r
+        r = np.vstack([state.r, state.p]) if tail else state.r
         self.p0 = r[-1].copy()
         self.p_mid = r[-2].copy()
         self.p_end = r[-3].copy()
         self.R0 = state.frames[-1].copy()
-        self.R_end = state.frames[-3].copy()
+        # the frame at p_end built like Σ_end: B after the joint at p_end
+        self.R_end = state.frames[-2 if tail else -3].copy()
         self.phi = log_so3(self.R0.T @ self.R_end)
         self._omega = self.R0 @ self.phi / self.T
 

@@ -30,6 +30,9 @@ class DeformingPart:
     """Deforming part between front-end wheel ``front_wheel`` and rear-end wheel ``rear_wheel``.
 
     The paper's Exp. 4.1 uses wheels 3-7: joints 6-14, ``n_c = 9``, middle joint 10.
+    A **tail part** (``rear_wheel = n``, beyond the paper; docs/method.md §4) ends at the
+    tail wheel: joints ``2a..2n-1`` deform, the control point is the tail point and
+    there is no trailing part.
     """
 
     robot: RobotParams
@@ -46,16 +49,20 @@ class DeformingPart:
             raise SnakeshapeError(
                 f"front_wheel must be in [1, {n - 1}] (wheel on a pitch joint), got {a}"
             )
-        if not 1 <= b <= n - 1:
+        if not 1 <= b <= n:
             raise SnakeshapeError(
-                f"rear_wheel must be in [2, {n - 1}]: the rear end needs a trailing part, "
-                f"so it cannot be the tail wheel {n}; got {b}"
+                f"rear_wheel must be in [4, {n}] (wheel {n} is the tail wheel); got {b}"
             )
-        if 2 * (b - a) + 1 < 6:
+        if b - a < 3:
             raise SnakeshapeError(
                 f"the deforming part needs at least 6 joints (rear_wheel - front_wheel ≥ 3); "
-                f"wheels {a}-{b} give {max(0, 2 * (b - a) + 1)}"
+                f"wheels {a}-{b} give {max(0, 2 * (b - a) + (b < n))}"
             )
+
+    @property
+    def tail(self) -> bool:
+        """Whether the part ends at the tail wheel (no trailing part)."""
+        return self.rear_wheel == self.robot.n_wheels
 
     @property
     def first_joint(self) -> int:
@@ -64,8 +71,18 @@ class DeformingPart:
 
     @property
     def last_joint(self) -> int:
-        """1-based index of the last deforming joint (2b)."""
+        """1-based index of the last deforming joint (2b; 2n-1 for a tail part)."""
+        return min(2 * self.rear_wheel, self.robot.n_joints)
+
+    @property
+    def rear_point(self) -> int:
+        """Index of the control point among the body's points (joint 2b; 2n: the tail)."""
         return 2 * self.rear_wheel
+
+    @property
+    def n_links(self) -> int:
+        """Links between joint 2a and the control point, ``2(b-a)``."""
+        return 2 * (self.rear_wheel - self.front_wheel)
 
     @property
     def n_c(self) -> int:
@@ -73,8 +90,9 @@ class DeformingPart:
 
     @property
     def middle_index(self) -> int:
-        """0-based index in the part of the middle joint (the ((n_c+1)/2)-th)."""
-        return (self.n_c - 1) // 2
+        """0-based index in the part of the middle joint (the ((n_c+1)/2)-th; for a tail
+        part the joint half way to the tail point)."""
+        return self.n_links // 2
 
     @property
     def middle_joint(self) -> int:
@@ -99,10 +117,11 @@ class PartState(NamedTuple):
     """Kinematics of the deforming part at one configuration, all in Σ_base.
 
     Attributes:
-        r: ``(n_c, 3)`` joint positions (r[0] = 0 is joint 2a, r[-1] the control point).
+        r: ``(n_c, 3)`` joint positions (r[0] = 0 is joint 2a; r[-1] is the control point
+            except for a tail part, whose control point lies one link past it).
         axes: ``(n_c, 3)`` joint axes.
         frames: ``(n_c, 3, 3)`` frame B after each joint (frames[-1] is Σ_end).
-        p: control point position (joint 2b).
+        p: control point position (joint 2b; the tail point for a tail part).
         R: control point orientation (Σ_end).
         J: ``(6, n_c)`` geometric Jacobian, rows [v; ω].
     """
@@ -182,7 +201,7 @@ def part_state(part: DeformingPart, psi_c: np.ndarray) -> PartState:
         raise SnakeshapeError(f"psi_c must have shape ({part.n_c},), got {psi_c.shape}")
     r_all, axes, frames = chain_kinematics(psi_c, True, part.robot.link_length)
     r = r_all[:-1]
-    p = r[-1].copy()
+    p = (r_all[-1] if part.tail else r[-1]).copy()
     d = p - r
     J = np.empty((6, part.n_c))
     J[0] = axes[:, 1] * d[:, 2] - axes[:, 2] * d[:, 1]
