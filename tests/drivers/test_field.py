@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -127,9 +128,14 @@ def test_run_field_cli(tmp_path, capsys):
 
 
 def test_belly_random_starts_on_its_boxes_and_recovers():
-    """Seed 4: one 79 mm box under joint 11; shape shift alone stays stuck until the
-    time limit; both recovery methods lift wheels 4-8 and move on."""
+    """Seed 4: one 79 mm box under joint 11; at 0.05 m/s (the crawl this case was
+    chosen at: at 0.12's default 0.08 m/s shape shift alone pushes over the box)
+    shape shift alone stays stuck until the time limit; both recovery methods lift
+    wheels 4-8 and move on."""
     sc = field_scenario(load_scenario("belly-random"), 4)
+    assert sc.autonomy is not None
+    op = replace(sc.autonomy.operator, speed=0.05)
+    sc = replace(sc, autonomy=replace(sc.autonomy, operator=op))
     top = max(b.height for b in sc.terrain.boxes)
     assert sc.head_position[2] == pytest.approx(top + 0.035 + 0.002)
     alone = run_scenario(sc, video=False, method="shape-shift", knowledge="oracle").metrics

@@ -388,7 +388,7 @@ def plan_recovery(
             # keyed by the candidate's height, as ``exclude`` is (the target's z
             # differs from it where the lift is not along Σ_base z)
             plans.append(_fastest_plan(robot, psi, part, ls, points, s, chk, key,
-                                           terrain=ter))  # fmt: skip
+                                       terrain=ter))  # fmt: skip
     # passing plans first, in candidate order: the paper's span first, the stuck point
     # centred. (Ranking by lift instead, highest or lowest arch first, crossed fewer
     # fields in the step-field study: other spans tipped the robot over.)

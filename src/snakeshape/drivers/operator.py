@@ -45,7 +45,9 @@ oracle or flat) and its pose estimate, on a receding horizon:
   ``weave_amplitude`` sin(2π x / ``weave_wavelength``).
 * **Roll compensation** (Eq. 2): with ``roll_compensation`` = g > 0 the head
   command is rotated about the head's tangent by θ = -g φ, φ the estimated head roll.
-* **Speed.** ``speed``, slowed where the body's static stability is low (with
+* **Speed.** ``speed`` (0.08 m/s by default since 0.12; 0.05 before, and in the
+  step-field and valley-field scenarios, which set it: docs/stepfield.md, "0.12: a
+  faster crawl"), slowed where the body's static stability is low (with
   ``slow_force_angle`` > 0, scaled by the force angle down to ``min_speed_fraction``),
   and where the ground ahead is unknown: with the first unknown sample of the lane
   ``d`` metres ahead of the head, the speed is scaled by
@@ -71,7 +73,7 @@ from snakeshape.mapping.heightmap import HeightMap
 
 @dataclass(frozen=True)
 class OperatorSettings:
-    speed: float = 0.05
+    speed: float = 0.08
     lookahead: float = 0.15
     clearance: float = 0.01
     slope: float = 1.0
