@@ -155,3 +155,35 @@ def test_locate_stuck_points_refuses_a_robot_without_belly_sensors():
     for k in range(1, 41):  # pushing, no progress, no saturation: no cause seen
         out = det.update(0.0025 * k, 0.0, _reading(sensors=False), 0.0) or out
     assert out is None
+
+
+def test_sensed_share_reads_the_belly_sensors_instead_of_the_estimate():
+    """``sensed_share``: the high-centring test takes the share of the weight the belly
+    sensors measure (and skips the fit gate); the estimate alone saw no belly load.
+    The wheels report odometry as if driving: the rule needs no lack of progress."""
+    from snakeshape.estimation.loads import LoadEstimate
+
+    # the estimate: the wheels carry all 60 N, a poor static fit
+    est = LoadEstimate(np.zeros(18), np.full(10, 6.0), np.ones(10, bool), 1.0, 10.0)
+    sensed = np.zeros(18)
+    sensed[[9, 10]] = [25.0, 20.0]  # 45 N of 60 N under links 10-11: share 0.75
+    rule = StuckRule(window=1.0, slip_ratio=0.0)
+    outs = {}
+    for flag in (False, True):
+        det = StuckDetector(replace(rule, sensed_share=flag), period=0.05)
+        out = None
+        for k in range(12):  # commanded and "measured" alike (spinning wheels read as travel)
+            out = det.update(0.005 * k, 0.005 * k, _reading(sensed, t=0.05 * k), 0.0, est)
+            if out is not None:
+                break
+        outs[flag] = out
+    assert outs[False] is None
+    out = outs[True]
+    assert out is not None and out.evidence == pytest.approx(rule.share_window)
+    assert (out.points[0].front_wheel, out.points[0].rear_wheel) == (4, 5)  # link 10
+    # without belly sensors the option has nothing to read: the estimate decides
+    det = StuckDetector(replace(rule, sensed_share=True), period=0.05)
+    for k in range(12):
+        assert (
+            det.update(0.005 * k, 0.005 * k, _reading(t=0.05 * k, sensors=False), 0.0, est) is None
+        )

@@ -33,7 +33,9 @@ per period; every field run's belief has them), the rule also reads:
    paper's "identify the stuck part by installing sensors"), else the window-mean
    estimated force; belly sensors that feel no load there overrule the estimate (no
    report). Belly sensors alone cannot tell spinning wheels from progress (odometry
-   counts the spin); the loads can.
+   counts the spin); the loads can. With ``sensed_share`` (off by default; measured in
+   docs/stuck-detection.md, "0.12") a robot with belly sensors takes the share from
+   them (their total over the weight the loads carry) and skips the fit gate.
 
 Without loads, the rule is 1-3; without belly sensors there, the wheels' saturation
 alone (a stall against a wall) and a report carries no stuck points (stuck, location
@@ -68,6 +70,10 @@ class StuckRule:
     share_window: float = 0.5
     slip_ratio: float = 0.5
     fit_residual: float = 3.0
+    #: with belly sensors, the high-centring test reads the share they measure (their
+    #: total over the weight the loads carry) instead of the estimate, and skips the
+    #: fit gate (a measured force needs no static fit)
+    sensed_share: bool = False
 
     def __post_init__(self) -> None:
         for f in ("window", "progress_ratio", "belly_force", "saturation_level",
@@ -161,20 +167,26 @@ class StuckDetector:
         self._k = 0
         self.statistic = math.nan
 
-    def _track_loads(self, loads: LoadEstimate) -> None:
+    def _track_loads(self, loads: LoadEstimate, sensed: np.ndarray | None = None) -> None:
         if self._belly is None:
             self._belly = np.zeros((self._ns, len(loads.belly)))
         i = self._k % self._ns
-        self._share[i] = loads.belly_share
+        r = self.rule
+        measured = r.sensed_share and sensed is not None
+        if measured:
+            assert sensed is not None
+            weight = loads.belly_load + float(np.sum(loads.wheels))
+            self._share[i] = float(np.sum(sensed)) / weight if weight > 1e-9 else math.nan
+        else:
+            self._share[i] = loads.belly_share
         tr = loads.traction_ratio
         self._slip[i] = tr if math.isfinite(tr) else 1.0  # no wheel carries load: no grip
         self._res[i] = loads.residual
         self._belly[i] = loads.belly
         self._k += 1
         full = self._k >= self._ns and not np.isnan(self._share).any()
-        r = self.rule
         slips = float(np.median(self._slip)) >= r.slip_ratio
-        fits = float(np.median(self._res)) <= r.fit_residual
+        fits = measured or float(np.median(self._res)) <= r.fit_residual
         # the rule's score: the belly share where the other two conditions hold, else 0
         self.statistic = (
             (float(np.median(self._share)) if slips and fits else 0.0) if full else (math.nan)
@@ -196,7 +208,7 @@ class StuckDetector:
         self._meas.append(measured)
         estimated = loads is not None
         if loads is not None:
-            self._track_loads(loads)
+            self._track_loads(loads, reading.belly_forces)
         if abs(roll) > r.max_roll:
             return StuckReport(reading.time, (), 0.0, 0.0, True)
         ns = self._ns + 1  # share_window's periods of travel: one more sample
