@@ -335,7 +335,7 @@ def test_flagged_plan_needs_confirmation(sc):
         with pytest.raises(SnakeshapeError, match="target_below_base cannot be confirmed"):
             desk.execute(r, b, confirmed=confirmed)
     with pytest.raises(SnakeshapeError, match="rear_wheel"):
-        desk.set_part(3, 9)
+        desk.set_part(3, 10)
     with pytest.raises(SnakeshapeError, match=r"three numbers within ±2 m, got \(0, inf, 0\)"):
         desk.set_target((0.0, math.inf, 0.0))
 

@@ -12,6 +12,8 @@ def test_signs_and_values_are_kept(robot):
     assert got.ok and got.target == (0.25, -0.0, -0.05)
     assert (got.part.front_wheel, got.part.rear_wheel) == (3, 7)
     assert read_plan_inputs(robot, " 2 ", "6", "−0.1", "0", "0.2").target == (-0.1, 0.0, 0.2)
+    tail = read_plan_inputs(robot, "5", "9", "0.3", "0", "0.15")  # a part ending at the tail
+    assert tail.ok and tail.part.tail
     assert format_metres(-0.05) == "-0.050"
 
 
@@ -19,7 +21,7 @@ def test_signs_and_values_are_kept(robot):
     "fields, field, words",
     [
         (("7", "3", "0.25", "0", "0.25"), "wheels", "front < rear"),
-        (("3", "9", "0.25", "0", "0.25"), "wheels", "rear_wheel"),
+        (("3", "10", "0.25", "0", "0.25"), "wheels", "rear_wheel"),
         (("three", "7", "0.25", "0", "0.25"), "Front-end wheel", "not a wheel number"),
         (("3", "7", "abc", "0", "0.25"), "p_st x", "not a number"),
         (("3", "7", "0.25", "nan", "0.25"), "p_st y", "not a finite number"),
@@ -61,7 +63,8 @@ def test_further_parts_are_read_as_typed(robot):
         ("5-8 @ 0, 0", "not three numbers"),
         ("5-8 @ 0, abc, 0", "not a number"),
         ("4-7 @ 0, 0, 0.1", "disjoint"),
-        ("5-9 @ 0, 0, 0.1", "rear_wheel"),
+        ("5-10 @ 0, 0, 0.1", "rear_wheel"),
+        ("5-9 @ 0, 0, 0.1", "one-part control only"),  # a tail part, as a further part
     ]:
         bad = read_plan_inputs(robot, "1", "4", "0.18", "0", "0.25", text)
         assert not bad.ok and bad.more == () and words in bad.problems[MORE_FIELD], text
