@@ -13,10 +13,9 @@ from snakeshape.autonomy.stability import (
     quat_to_rotation,
     static_stability,
     support_stability,
-    wheel_ground_points,
 )
 from snakeshape.errors import SnakeshapeError
-from snakeshape.kinematics.robot import forward_kinematics, preset_robot
+from snakeshape.kinematics.robot import forward_kinematics, preset_robot, wheel_ground_points
 from snakeshape.sim.model import SimParams
 
 ROBOT = preset_robot("t2-snake-3.1")
@@ -204,9 +203,8 @@ def test_batched_ground_points_equal_the_per_shape_ones(robot):
     from snakeshape.autonomy.stability import (
         belly_ground_points,
         ground_points_batch,
-        wheel_ground_points,
     )
-    from snakeshape.kinematics.robot import forward_kinematics
+    from snakeshape.kinematics.robot import forward_kinematics, wheel_ground_points
     from snakeshape.kinematics.so3 import exp_so3
 
     rng = np.random.default_rng(8)

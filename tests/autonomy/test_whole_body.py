@@ -12,12 +12,11 @@ from snakeshape.autonomy.planner import (
     multi_part_plans,
 )
 from snakeshape.autonomy.preview import TerrainCheck, preview, terrain_intrusion
-from snakeshape.autonomy.stability import wheel_ground_points
 from snakeshape.autonomy.stuck import StuckPoint
 from snakeshape.control.controller import SnakeController
 from snakeshape.control.local_control import LocalSettings
 from snakeshape.kinematics.deforming import DeformingPart
-from snakeshape.kinematics.robot import RobotParams, forward_kinematics
+from snakeshape.kinematics.robot import RobotParams, forward_kinematics, wheel_ground_points
 from snakeshape.sim.terrain import Box, Terrain
 
 ROBOT = RobotParams()

@@ -39,6 +39,88 @@ def test_the_belly_share_is_the_links_part_of_what_the_supports_carry() -> None:
     assert np.isnan(none.belly_share)
 
 
+class _Map:
+    """A height map that knows the ground only where ``h(x, y)`` is finite."""
+
+    def __init__(self, h):
+        self.h = h
+
+    def heights(self, x, y):
+        return np.vectorize(self.h, otypes=[float])(np.asarray(x, float), np.asarray(y, float))
+
+    def known(self, x, y):
+        return np.isfinite(self.heights(x, y))
+
+
+def _grounded(body, ground) -> np.ndarray:
+    from snakeshape.kinematics.robot import wheel_ground_points
+
+    return LoadEstimator(ROBOT)._grounded(wheel_ground_points(ROBOT, body), ground)
+
+
+def test_the_lift_test_reads_the_ground_under_each_wheel() -> None:
+    """A straight body on flat ground: every pair touches, with the map or without;
+    tilted by a pitch error of the estimate (3°: the tail end 0.08 m low), still every pair
+    (the clearances are read from their own lower hull, not from the lowest one)."""
+    from snakeshape.kinematics.so3 import exp_so3
+
+    flat = _Map(lambda x, y: 0.0)
+    body = forward_kinematics(ROBOT, np.zeros(ROBOT.n_joints), (0.0, 0.0, 0.05))
+    assert _grounded(body, flat).all() and _grounded(body, None).all()
+    tilted = forward_kinematics(
+        ROBOT, np.zeros(ROBOT.n_joints), (0.0, 0.0, 0.05), exp_so3(np.array([0.0, -0.05, 0.0]))
+    )
+    assert tilted.points[-1, 2] < -0.03  # the tail end 0.08 m below the head
+    assert _grounded(tilted, flat).all()
+
+
+def test_a_pair_on_a_mapped_box_touches_and_one_in_the_air_does_not() -> None:
+    """Pair 4's wheels on a 60 mm box the map knows (as the start seeds it under the
+    wheels): grounded, although far above the lower hull of the others; without the
+    map it reads as lifted. Pair 6 raised 20 mm over known flat ground: lifted."""
+    l = ROBOT.link_length
+    x4 = -8 * l  # pair j sits at joint 2j, 2 j l behind the head point
+    box = _Map(lambda x, y: 0.06 if abs(x - x4) < 0.04 else 0.0)
+    psi = np.zeros(ROBOT.n_joints)
+    body = forward_kinematics(ROBOT, psi, (0.0, 0.0, 0.05))
+    lift = np.zeros(len(body.points))
+    lift[8] = 0.06
+    raised = body._replace(
+        points=body.points + lift[:, None] * [0.0, 0.0, 1.0],
+        wheel_centres=body.wheel_centres + (lift[2::2][:, None] * [0, 0, 1]),
+    )
+    g = _grounded(raised, box)
+    assert g[4] and g.sum() == len(g)
+    assert not _grounded(raised, None)[4]
+    lift[:] = 0.0
+    lift[12] = 0.02
+    hang = body._replace(
+        points=body.points + lift[:, None] * [0.0, 0.0, 1.0],
+        wheel_centres=body.wheel_centres + (lift[2::2][:, None] * [0, 0, 1]),
+    )
+    g = _grounded(hang, _Map(lambda x, y: 0.0))
+    assert not g[6] and g.sum() == len(g) - 1
+
+
+def test_a_rolled_pair_touches_by_its_lower_wheel() -> None:
+    """The body rolled 10° about its axis on flat known ground with the lower wheels'
+    points on it: every pair touches (one wheel each); the pair centre alone would
+    hang 9 mm above the floor."""
+    from snakeshape.kinematics.robot import wheel_ground_points
+    from snakeshape.kinematics.so3 import exp_so3
+
+    body = forward_kinematics(
+        ROBOT, np.zeros(ROBOT.n_joints), (0.0, 0.0, 0.0), exp_so3(np.array([0.17, 0.0, 0.0]))
+    )
+    low = wheel_ground_points(ROBOT, body)[..., 2].min(axis=1)
+    body = body._replace(
+        points=body.points - [0, 0, low.min()], wheel_centres=body.wheel_centres - [0, 0, low.min()]
+    )
+    assert _grounded(body, _Map(lambda x, y: 0.0)).all()
+    centre_low = body.wheel_centres[:, 2] - ROBOT.wheel_radius
+    assert centre_low.min() > 0.006  # above the tolerance: the old centre test lifted them
+
+
 mujoco = pytest.importorskip("mujoco")
 
 

@@ -34,7 +34,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from snakeshape.errors import SnakeshapeError, require_positive
-from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
+from snakeshape.kinematics.robot import (
+    BodyPose,
+    RobotParams,
+    forward_kinematics,
+    unit_up,
+    wheel_disc_centres,
+    wheel_ground_points,
+)
 from snakeshape.kinematics.so3 import matrix_from_quat as quat_to_rotation
 
 _UP = np.array([0.0, 0.0, 1.0])
@@ -104,16 +111,9 @@ class Stability(NamedTuple):
 
 
 # ------------------------------------------------------------------ geometry
-def _unit_up(up: ArrayLike) -> np.ndarray:
-    u = np.asarray(up, dtype=float)
-    if u.shape != (3,) or not np.all(np.isfinite(u)) or float(u @ u) < 1e-12:
-        raise SnakeshapeError(f"up must be a finite non-zero 3-vector, got {u}")
-    return u / math.sqrt(float(u @ u))
-
-
 def ground_basis(up: ArrayLike = _UP) -> np.ndarray:
     """(2, 3) orthonormal basis ``e1, e2`` of the ground plane; ``(e1, e2, up)`` right-handed."""
-    u = _unit_up(up)
+    u = unit_up(up)
     a = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = a - (a @ u) * u
     e1 /= math.sqrt(float(e1 @ e1))
@@ -137,31 +137,9 @@ def centre_of_mass(robot: RobotParams, pose: BodyPose, geom: BodyGeometry | None
     """Whole-body centre of mass: link midpoints and every wheel (dummy pair included)."""
     g = geom or BodyGeometry()
     mids = 0.5 * (pose.points[:-1] + pose.points[1:])
-    wheels = _wheel_centres(robot, pose)
+    wheels = wheel_disc_centres(robot, pose)
     m_l, m_w = g.link_mass * len(mids), g.wheel_mass * len(wheels)
     return (g.link_mass * mids.sum(axis=0) + g.wheel_mass * wheels.sum(axis=0)) / (m_l + m_w)
-
-
-def _wheel_centres(robot: RobotParams, pose: BodyPose) -> np.ndarray:
-    """(2(n+1), 3) wheel centres: rows 2j, 2j+1 = left, right of pair j (0 = head dummy)."""
-    lw = robot.wheel_offset
-    centres = np.vstack([pose.points[0], pose.wheel_centres])
-    axles = np.vstack([pose.link_rotations[0][:, 1], pose.wheel_axles])
-    out = np.empty((2 * len(centres), 3))
-    out[0::2] = centres + lw * axles
-    out[1::2] = centres - lw * axles
-    return out
-
-
-def wheel_ground_points(robot: RobotParams, pose: BodyPose, up: ArrayLike = _UP) -> np.ndarray:
-    """(n+1, 2, 3) lowest point of each wheel disc (pair 0 = head dummy; left, right)."""
-    u = _unit_up(up)
-    centres = _wheel_centres(robot, pose).reshape(-1, 2, 3)
-    axles = np.vstack([pose.link_rotations[0][:, 1], pose.wheel_axles])
-    d = -u[None, :] + (axles @ u)[:, None] * axles  # down, in each wheel's plane
-    norm = np.linalg.norm(d, axis=1)
-    d = np.where(norm[:, None] > 1e-9, d / np.maximum(norm, 1e-9)[:, None], 0.0)
-    return centres + robot.wheel_radius * d[:, None, :]
 
 
 def belly_ground_points(
@@ -173,7 +151,7 @@ def belly_ground_points(
     cross-section's support point toward gravity (the middle of a face lying flat).
     """
     g = geom or BodyGeometry()
-    u = _unit_up(up)
+    u = unit_up(up)
     R = pose.link_rotations
     mids = 0.5 * (pose.points[:-1] + pose.points[1:])
     down_local = -(R.transpose(0, 2, 1) @ u)  # gravity in each link's frame
@@ -193,7 +171,7 @@ def link_rolls(pose: BodyPose, up: ArrayLike = _UP) -> np.ndarray:
     ``atan2(y_k · up, z_k · up)``: the full-range form (``asin`` of ``y_k · up`` cannot
     tell a link on its back from an upright one).
     """
-    u = _unit_up(up)
+    u = unit_up(up)
     R = pose.link_rotations
     return np.arctan2(R[:, :, 1] @ u, R[:, :, 2] @ u)
 
@@ -292,7 +270,7 @@ def force_angles(
     is ``σ arccos(f̂·l̂)`` with σ = +1 when gravity's moment about â turns the centre of
     mass back over the polygon.
     """
-    u = _unit_up(up)
+    u = unit_up(up)
     f_r = -u
     out = np.empty(len(hull))
     for n, (a, b) in enumerate(zip(hull, hull[1:] + hull[:1], strict=True)):
@@ -358,7 +336,7 @@ def support_stability(
     P = np.asarray(contact_points, dtype=float).reshape(-1, 3)
     if c.shape != (3,) or not np.all(np.isfinite(c)) or not np.all(np.isfinite(P)):
         raise SnakeshapeError("com must be a finite 3-vector and contact points finite (m, 3)")
-    u = _unit_up(up)
+    u = unit_up(up)
     B = ground_basis(u)
     labels = labels or tuple(f"p{i}" for i in range(len(P)))
     if len(P) == 0:

@@ -59,7 +59,6 @@ from snakeshape.autonomy.stability import (
     Stability,
     belly_ground_points,
     body_roll,
-    wheel_ground_points,
 )
 from snakeshape.autonomy.stuck import StuckDetector, StuckPoint, StuckReport
 from snakeshape.autonomy.tipover import TipoverHistory
@@ -68,7 +67,12 @@ from snakeshape.control.controller import Mode, SnakeController
 from snakeshape.drivers.operator import MapOperator
 from snakeshape.drivers.settings import METHODS, AutonomySettings, check_method
 from snakeshape.interface import Reading
-from snakeshape.kinematics.robot import BodyPose, RobotParams, forward_kinematics
+from snakeshape.kinematics.robot import (
+    BodyPose,
+    RobotParams,
+    forward_kinematics,
+    wheel_ground_points,
+)
 from snakeshape.kinematics.so3 import quat_from_matrix
 from snakeshape.knowledge.belief import Belief, KnowledgeSource
 from snakeshape.loop import HOLD, HeadCommand

@@ -23,9 +23,11 @@ equilibrium of the chain links them to the forces the ground exerts on it:
 * **Whole-body equilibrium.** ``Σ f_s = W`` (the robot's weight) and the moments
   of all forces about the head point vanish (the two horizontal components).
 * **Which supports can carry load.** A wheel pair lifted off the ground cannot:
-  its lowest point is compared with the robot's height map where the map knows the
-  ground, else with the lower convex hull of all wheel pairs' lowest points along
-  the body (tolerance ``lift_tolerance``). Every link's underside may carry load.
+  the lowest point of each of its two wheels (``±l_w`` along the axle) is compared
+  with the robot's height map under that wheel where the map knows the ground, else
+  with the lower convex hull of the pairs' lower wheels along the body (tolerance
+  ``lift_tolerance``); a pair with either wheel down may carry load. Every link's
+  underside may carry load.
 * **Solve.** Each row is scaled by its noise (``torque_sigma`` for joint torques,
   ``force_sigma`` for the equilibrium rows), a ridge row ``f_k / belly_prior`` per
   link prefers the wheels where both explain the torques, and the support forces
@@ -55,7 +57,7 @@ import numpy as np
 from snakeshape.errors import check_number_fields
 from snakeshape.estimation.nnls import nnls
 from snakeshape.estimation.odometry import lower_hull_heights
-from snakeshape.kinematics.robot import BodyPose, RobotParams
+from snakeshape.kinematics.robot import BodyPose, RobotParams, wheel_ground_points
 from snakeshape.mapping.heightmap import HeightMap
 
 GRAVITY = 9.81
@@ -209,7 +211,7 @@ class LoadEstimator:
         pair_pts = centres[self._nl :]  # pair 0 at the head point, pair j at joint 2j
         pair_low = pair_pts.copy()
         pair_low[:, 2] -= r
-        grounded = self._grounded(pair_pts, pair_low, ground)
+        grounded = self._grounded(wheel_ground_points(self.robot, body), ground)
         # rolling direction of active pair j: link 2j's x, horizontal
         t = rots[2 * np.arange(1, n + 1) - 1][:, :, 0].copy()
         t[:, 2] = 0.0
@@ -251,24 +253,29 @@ class LoadEstimator:
             ratio = pushed / (s.friction * r * carried)
         return LoadEstimate(belly, wheels, grounded, ratio, res / math.sqrt(m))
 
-    def _grounded(
-        self, pair_pts: np.ndarray, pair_low: np.ndarray, ground: HeightMap | None
-    ) -> np.ndarray:
-        """Wheel pairs whose lowest point may touch the ground (see module doc)."""
+    def _grounded(self, wheel_low: np.ndarray, ground: HeightMap | None) -> np.ndarray:
+        """Wheel pairs that may touch the ground (see module doc): either wheel's lowest
+        point (``wheel_low``, (n+1, 2, 3): left, right) near the ground under it."""
         tol = self.settings.lift_tolerance
-        z = pair_low[:, 2]
-        known = np.zeros(len(z), dtype=bool)
-        clear = np.zeros(len(z))
+        z = wheel_low[..., 2]
+        known = np.zeros(z.shape, dtype=bool)
+        clear = np.zeros(z.shape)
         if ground is not None:
-            h = np.asarray(ground.heights(pair_low[:, 0], pair_low[:, 1]), dtype=float)
+            h = np.asarray(ground.heights(wheel_low[..., 0], wheel_low[..., 1]), dtype=float)
             known = np.isfinite(h)
             clear[known] = z[known] - h[known]
-        out = np.zeros(len(z), dtype=bool)
+        touch = np.zeros(z.shape, dtype=bool)
+        mid = wheel_low.mean(axis=1)
+        dxy = np.diff(mid[:, :2], axis=0)
+        arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
         if known.any():
-            out[known] = clear[known] - float(np.min(clear[known])) <= tol
+            # clearances against the map, measured from their own lower hull along the
+            # body: an error of the estimated pitch tilts them all alike
+            pk = known.any(axis=1)
+            lowest = np.where(known, clear, np.inf).min(axis=1)[pk]
+            hull_k = np.interp(arc, arc[pk], lower_hull_heights(arc[pk], lowest))
+            touch[known] = (clear - hull_k[:, None] <= tol)[known]
         if not known.all():
-            dxy = np.diff(pair_pts[:, :2], axis=0)
-            arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
-            hull = lower_hull_heights(arc, z)
-            out[~known] = (z - hull <= tol)[~known]
-        return out
+            hull = lower_hull_heights(arc, z.min(axis=1))  # of each pair's lower wheel
+            touch[~known] = (z - hull[:, None] <= tol)[~known]
+        return touch.any(axis=1)

@@ -206,3 +206,35 @@ def forward_kinematics(
     centres = points[wheel_idx]
     axles = rots[wheel_idx - 1][:, :, 1]
     return BodyPose(points, rots, centres, axles)
+
+
+def unit_up(up: ArrayLike) -> np.ndarray:
+    """``up`` as a unit 3-vector (finite, non-zero) or raise."""
+    u = np.asarray(up, dtype=float)
+    if u.shape != (3,) or not np.all(np.isfinite(u)) or float(u @ u) < 1e-12:
+        raise SnakeshapeError(f"up must be a finite non-zero 3-vector, got {u}")
+    return u / math.sqrt(float(u @ u))
+
+
+def wheel_disc_centres(robot: RobotParams, pose: BodyPose) -> np.ndarray:
+    """(2(n+1), 3) wheel centres: rows 2j, 2j+1 = left, right of pair j (0 = head dummy)."""
+    lw = robot.wheel_offset
+    centres = np.vstack([pose.points[0], pose.wheel_centres])
+    axles = np.vstack([pose.link_rotations[0][:, 1], pose.wheel_axles])
+    out = np.empty((2 * len(centres), 3))
+    out[0::2] = centres + lw * axles
+    out[1::2] = centres - lw * axles
+    return out
+
+
+def wheel_ground_points(
+    robot: RobotParams, pose: BodyPose, up: ArrayLike = (0.0, 0.0, 1.0)
+) -> np.ndarray:
+    """(n+1, 2, 3) lowest point of each wheel disc (pair 0 = head dummy; left, right)."""
+    u = unit_up(up)
+    centres = wheel_disc_centres(robot, pose).reshape(-1, 2, 3)
+    axles = np.vstack([pose.link_rotations[0][:, 1], pose.wheel_axles])
+    d = -u[None, :] + (axles @ u)[:, None] * axles  # down, in each wheel's plane
+    norm = np.linalg.norm(d, axis=1)
+    d = np.where(norm[:, None] > 1e-9, d / np.maximum(norm, 1e-9)[:, None], 0.0)
+    return centres + robot.wheel_radius * d[:, None, :]

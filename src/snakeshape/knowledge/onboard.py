@@ -15,12 +15,12 @@ from collections import deque
 
 import numpy as np
 
-from snakeshape.autonomy.stability import body_roll, wheel_ground_points
+from snakeshape.autonomy.stability import body_roll
 from snakeshape.errors import SnakeshapeError
 from snakeshape.estimation.odometry import EstimatorSettings, PoseEstimator
 from snakeshape.estimation.pose import PoseEstimate
 from snakeshape.interface import Reading
-from snakeshape.kinematics.robot import RobotParams
+from snakeshape.kinematics.robot import RobotParams, wheel_ground_points
 from snakeshape.knowledge.belief import Belief, place_body, shift_body
 from snakeshape.mapping.elevation import ElevationMap, MapSettings
 from snakeshape.mapping.heightmap import FlatGround, HeightMap
