@@ -278,4 +278,4 @@ class LoadEstimator:
         if not known.all():
             hull = lower_hull_heights(arc, z.min(axis=1))  # of each pair's lower wheel
             touch[~known] = (z - hull[:, None] <= tol)[~known]
-        return touch.any(axis=1)
+        return np.asarray(touch.any(axis=1))
