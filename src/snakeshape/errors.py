@@ -46,13 +46,18 @@ def check_number_fields(
     obj: object, bounds: dict[str, tuple[float, float, str]], table: str
 ) -> None:
     """Check every field of the frozen dataclass ``obj`` against ``bounds`` and store it as a
-    float; ``bounds["Class.field"] = (lo, hi, unit)``; errors name ``table.field`` and the range."""
+    float; ``bounds["Class.field"] = (lo, hi, unit)``; errors name ``table.field`` and the range.
+    A field declared ``bool`` must be a bool (no bounds)."""
     import dataclasses
     import numbers
 
     cls = type(obj).__name__
     for f in dataclasses.fields(obj):  # type: ignore[arg-type]
         v = getattr(obj, f.name)
+        if f.type in ("bool", bool):  # a switch, not a number
+            if not isinstance(v, bool):
+                raise SnakeshapeError(f"{table}.{f.name} must be true or false, got {v!r}")
+            continue
         lo, hi, unit = bounds[f"{cls}.{f.name}"]
         rng = f"[{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
         if isinstance(v, bool) or not isinstance(v, numbers.Real):

@@ -16,6 +16,8 @@ ROBOT = preset_robot("t2-snake-3.1")
 def test_settings_are_checked() -> None:
     with pytest.raises(SnakeshapeError, match=r"loads\.link_mass"):
         LoadSettings(link_mass=-1.0)
+    with pytest.raises(SnakeshapeError, match=r"loads\.lift_per_wheel must be true or false"):
+        LoadSettings(lift_per_wheel=1)  # type: ignore[arg-type]
 
 
 def test_a_straight_body_on_flat_ground_rests_on_its_wheels() -> None:
@@ -55,11 +57,13 @@ class _Map:
 def _grounded(body, ground) -> np.ndarray:
     from snakeshape.kinematics.robot import wheel_ground_points
 
-    return LoadEstimator(ROBOT)._grounded(wheel_ground_points(ROBOT, body), ground)
+    est = LoadEstimator(ROBOT, LoadSettings(lift_per_wheel=True))
+    return est._grounded_wheels(wheel_ground_points(ROBOT, body), ground)
 
 
 def test_the_lift_test_reads_the_ground_under_each_wheel() -> None:
-    """A straight body on flat ground: every pair touches, with the map or without;
+    """``lift_per_wheel``: a straight body on flat ground: every pair touches, with the map
+    or without;
     tilted by a pitch error of the estimate (3°: the tail end 0.08 m low), still every pair
     (the clearances are read from their own lower hull, not from the lowest one)."""
     from snakeshape.kinematics.so3 import exp_so3

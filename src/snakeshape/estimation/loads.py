@@ -23,11 +23,14 @@ equilibrium of the chain links them to the forces the ground exerts on it:
 * **Whole-body equilibrium.** ``Σ f_s = W`` (the robot's weight) and the moments
   of all forces about the head point vanish (the two horizontal components).
 * **Which supports can carry load.** A wheel pair lifted off the ground cannot:
-  the lowest point of each of its two wheels (``±l_w`` along the axle) is compared
-  with the robot's height map under that wheel where the map knows the ground, else
-  with the lower convex hull of the pairs' lower wheels along the body (tolerance
-  ``lift_tolerance``); a pair with either wheel down may carry load. Every link's
-  underside may carry load.
+  its lowest point is compared with the robot's height map where the map knows the
+  ground, else with the lower convex hull of all wheel pairs' lowest points along
+  the body (tolerance ``lift_tolerance``). With ``lift_per_wheel`` (an option, off
+  by default) the lowest point of each of its two wheels (``±l_w`` along the axle)
+  is compared with the map under that wheel, known clearances measured from their
+  own lower hull along the body, else with the lower hull of the pairs' lower
+  wheels; a pair with either wheel down may carry load. Every link's underside may
+  carry load.
 * **Solve.** Each row is scaled by its noise (``torque_sigma`` for joint torques,
   ``force_sigma`` for the equilibrium rows), a ridge row ``f_k / belly_prior`` per
   link prefers the wheels where both explain the torques, and the support forces
@@ -91,6 +94,8 @@ class LoadSettings:
         belly_prior: scale of the prior on each link's underside force [N]: where
             grounded wheels and links explain the torques equally well, the wheels
             carry the load (a ridge term ``(f_k / belly_prior)²`` per link).
+        lift_per_wheel: the lift test per wheel (see module doc; off: under each
+            pair's centre, as up to 0.12; measured in docs/stuck-detection.md, "0.13").
     """
 
     link_mass: float = 0.3
@@ -101,6 +106,7 @@ class LoadSettings:
     lift_tolerance: float = 0.006
     friction: float = 1.0
     belly_prior: float = 10.0
+    lift_per_wheel: bool = False
 
     def __post_init__(self) -> None:
         check_number_fields(self, LOAD_BOUNDS, "loads")
@@ -211,7 +217,10 @@ class LoadEstimator:
         pair_pts = centres[self._nl :]  # pair 0 at the head point, pair j at joint 2j
         pair_low = pair_pts.copy()
         pair_low[:, 2] -= r
-        grounded = self._grounded(wheel_ground_points(self.robot, body), ground)
+        if s.lift_per_wheel:
+            grounded = self._grounded_wheels(wheel_ground_points(self.robot, body), ground)
+        else:
+            grounded = self._grounded(pair_pts, pair_low, ground)
         # rolling direction of active pair j: link 2j's x, horizontal
         t = rots[2 * np.arange(1, n + 1) - 1][:, :, 0].copy()
         t[:, 2] = 0.0
@@ -253,9 +262,31 @@ class LoadEstimator:
             ratio = pushed / (s.friction * r * carried)
         return LoadEstimate(belly, wheels, grounded, ratio, res / math.sqrt(m))
 
-    def _grounded(self, wheel_low: np.ndarray, ground: HeightMap | None) -> np.ndarray:
-        """Wheel pairs that may touch the ground (see module doc): either wheel's lowest
-        point (``wheel_low``, (n+1, 2, 3): left, right) near the ground under it."""
+    def _grounded(
+        self, pair_pts: np.ndarray, pair_low: np.ndarray, ground: HeightMap | None
+    ) -> np.ndarray:
+        """Wheel pairs whose centre's lowest point may touch the ground (see module doc)."""
+        tol = self.settings.lift_tolerance
+        z = pair_low[:, 2]
+        known = np.zeros(len(z), dtype=bool)
+        clear = np.zeros(len(z))
+        if ground is not None:
+            h = np.asarray(ground.heights(pair_low[:, 0], pair_low[:, 1]), dtype=float)
+            known = np.isfinite(h)
+            clear[known] = z[known] - h[known]
+        out = np.zeros(len(z), dtype=bool)
+        if known.any():
+            out[known] = clear[known] - float(np.min(clear[known])) <= tol
+        if not known.all():
+            dxy = np.diff(pair_pts[:, :2], axis=0)
+            arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
+            hull = lower_hull_heights(arc, z)
+            out[~known] = (z - hull <= tol)[~known]
+        return out
+
+    def _grounded_wheels(self, wheel_low: np.ndarray, ground: HeightMap | None) -> np.ndarray:
+        """Wheel pairs that may touch the ground with ``lift_per_wheel``: either wheel's
+        lowest point (``wheel_low``, (n+1, 2, 3): left, right) near the ground under it."""
         tol = self.settings.lift_tolerance
         z = wheel_low[..., 2]
         known = np.zeros(z.shape, dtype=bool)
