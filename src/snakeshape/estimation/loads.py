@@ -59,7 +59,7 @@ import numpy as np
 
 from snakeshape.errors import check_number_fields
 from snakeshape.estimation.nnls import nnls
-from snakeshape.estimation.odometry import lower_hull_heights
+from snakeshape.estimation.odometry import body_arc, lower_hull_heights
 from snakeshape.kinematics.robot import BodyPose, RobotParams, wheel_ground_points
 from snakeshape.mapping.heightmap import HeightMap
 
@@ -278,9 +278,7 @@ class LoadEstimator:
         if known.any():
             out[known] = clear[known] - float(np.min(clear[known])) <= tol
         if not known.all():
-            dxy = np.diff(pair_pts[:, :2], axis=0)
-            arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
-            hull = lower_hull_heights(arc, z)
+            hull = lower_hull_heights(body_arc(pair_pts), z)
             out[~known] = (z - hull <= tol)[~known]
         return out
 
@@ -296,9 +294,7 @@ class LoadEstimator:
             known = np.isfinite(h)
             clear[known] = z[known] - h[known]
         touch = np.zeros(z.shape, dtype=bool)
-        mid = wheel_low.mean(axis=1)
-        dxy = np.diff(mid[:, :2], axis=0)
-        arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
+        arc = body_arc(wheel_low.mean(axis=1))
         if known.any():
             # clearances against the map, measured from their own lower hull along the
             # body: an error of the estimated pitch tilts them all alike
@@ -306,7 +302,7 @@ class LoadEstimator:
             lowest = np.where(known, clear, np.inf).min(axis=1)[pk]
             hull_k = np.interp(arc, arc[pk], lower_hull_heights(arc[pk], lowest))
             touch[known] = (clear - hull_k[:, None] <= tol)[known]
-        if not known.all():
-            hull = lower_hull_heights(arc, z.min(axis=1))  # of each pair's lower wheel
+        if not known.all():  # as the odometry's contact test: each pair's lower wheel
+            hull = lower_hull_heights(arc, z.min(axis=1))
             touch[~known] = (z - hull[:, None] <= tol)[~known]
         return np.asarray(touch.any(axis=1))

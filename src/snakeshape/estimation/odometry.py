@@ -153,6 +153,12 @@ MIN_HULL_FRACTION = 0.5
 _X, _Y, _Z, _YAW, _BIAS, _SCALE = range(6)
 
 
+def body_arc(points: np.ndarray) -> np.ndarray:
+    """Horizontal arc length at each of ``points`` (m, ≥ 2) along the body, from the first."""
+    dxy = np.diff(points[:, :2], axis=0)
+    return np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
+
+
 def lower_hull_heights(s: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Height of the lower convex hull of the points ``(s_i, z_i)`` at each ``s_i``.
 
@@ -479,9 +485,7 @@ class PoseEstimator:
             clear = gz - h
             contact[known] = clear[known] - float(np.min(clear[known])) <= tol
         if not known.all():
-            dxy = np.diff(cen[:, :2], axis=0)
-            arc = np.concatenate([[0.0], np.cumsum(np.sqrt(np.einsum("ij,ij->i", dxy, dxy)))])
-            hull = lower_hull_heights(arc, np.min(gz, axis=1))
+            hull = lower_hull_heights(body_arc(cen), np.min(gz, axis=1))
             unk = ~known
             on_hull = gz - hull[:, None] <= tol
             if np.count_nonzero(on_hull[1:].any(axis=1)) < MIN_HULL_FRACTION * n:
