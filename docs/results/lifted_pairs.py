@@ -9,7 +9,11 @@ tuning seeds 0..N-1 and, from the twin's contacts (evaluation only), reports:
 * at every stuck alarm, true or false against the labels: the estimated belly share,
   and the pairs the estimate marked lifted that truly touched, with their torque.
 
-Run: ``python docs/results/lifted_pairs.py [--seeds 12] [--workers 2] [--torque 0.05]``
+``--lift-per-wheel`` runs with ``[loads] lift_per_wheel = true`` (0.13's option) and
+prints the number of true and false alarms at the end.
+
+Run: ``python docs/results/lifted_pairs.py [--seeds 12] [--workers 2] [--torque 0.05]
+[--lift-per-wheel]``
 """
 
 from __future__ import annotations
@@ -49,11 +53,15 @@ class _Pairs:
         self.rows[k] = (share, missed)
 
 
-def run(seed: int) -> dict:
+def run(job: tuple[int, bool]) -> dict:
+    from dataclasses import replace
+
     from snakeshape.experiments.runner import run_scenario
     from snakeshape.observers.stuck_labels import StuckEvaluation
 
+    seed, per_wheel = job
     sc = seeded_field("belly-random", seed, False)
+    sc = replace(sc, loads=replace(sc.loads, lift_per_wheel=per_wheel))
     obs, ev = _Pairs(), StuckEvaluation(sc.period)
     run_scenario(sc, None, video=False, method="auto", extra_observers=(obs, ev))
     alarms = []
@@ -69,8 +77,9 @@ def run(seed: int) -> dict:
 def main() -> None:
     ap = arguments(__doc__, seeds=12)
     ap.add_argument("--torque", type=float, default=0.05)
+    ap.add_argument("--lift-per-wheel", action="store_true")
     a = ap.parse_args()
-    runs = pooled(run, list(range(a.seeds)), a.workers)
+    runs = pooled(run, [(k, a.lift_per_wheel) for k in range(a.seeds)], a.workers)
     thr = a.torque
     print(f"belly-random, no belly sensors, tuning seeds 0-{a.seeds - 1}, automatic planning")
     for name in ("touch", "air"):
@@ -83,6 +92,8 @@ def main() -> None:
         for seed, t, true, share, missed in r["alarms"]:
             pairs = ", ".join(f"{j}: {v:+.2f}" for j, v in missed) or "-"
             print(f"  {seed:3d} {t:5.1f}s {'true ' if true else 'false'} {share:4.2f}  {pairs}")
+    flags = [true for r in runs for _, _, true, _, _ in r["alarms"]]
+    print(f"alarms: {sum(flags)} true, {len(flags) - sum(flags)} false")
 
 
 if __name__ == "__main__":
