@@ -216,3 +216,69 @@ def test_progress_gate_needs_a_flow_sensor_that_tracks_and_no_progress():
     assert first(moving=True, fl=lost) is not None  # no tracking: counted travel, ignored
     assert first(moving=True, fl=None) is not None  # no flow sensors at all
     assert first(moving=True, fl=flow, gate=False) is not None  # the default: no gate
+
+
+def _dwell_run(rule: StuckRule, contact, speed: float = 0.05, steps: int = 80, sensors=True,
+               loads=None):  # fmt: skip
+    """Feed a detector: the wheels' odometry reads ``speed`` (as commanded) while the belly
+    load sits where ``contact(k, travel)`` puts it (a link number, or None)."""
+    det = StuckDetector(rule, period=0.05)
+    reports = []
+    for k in range(steps):
+        x = speed * 0.05 * k
+        f = np.zeros(18)
+        link = contact(k, x)
+        if link is not None:
+            f[link - 1] = 20.0
+        r = _reading(f, t=0.05 * k, sensors=sensors)
+        est = loads(f) if loads is not None else None
+        out = det.update(x, x, r, 0.0, est)
+        if out is not None:
+            reports.append((k, out))
+    return reports
+
+
+def test_contact_dwell_reads_a_contact_that_stays_put_as_spin():
+    """Rule 5: odometry says 0.05 m/s; a contact that stays on link 10 says the body did
+    not move over the obstacle (reported once the travel reaches the dwell, its span the
+    evidence); a contact that slides back one link per link length of travel, no
+    contact, or the rule off: no report."""
+    rule = StuckRule(window=1.0, contact_dwell=0.15)
+    reps = _dwell_run(rule, lambda k, x: 10, steps=130)
+    assert reps, "a contact that stays put while the odometry counts travel"
+    k, out = reps[0]
+    assert 0.15 <= 0.05 * 0.05 * k < 0.15 + 0.01  # at the dwell distance, not before
+    assert out.evidence == pytest.approx(0.05 * k, abs=1e-9)
+    assert (out.points[0].front_wheel, out.points[0].rear_wheel) == (4, 5)
+    assert not out.tipped_over and out.progress_ratio == pytest.approx(1.0)
+    assert len(reps) == 2 and reps[1][0] - k >= 60  # one report per dwell, then a new dwell
+    l = 0.0905
+    assert _dwell_run(rule, lambda k, x: 8 + int(x / l)) == []  # slides back: moving
+    assert _dwell_run(rule, lambda k, x: None) == []
+    assert _dwell_run(replace(rule, contact_dwell=0.0), lambda k, x: 10) == []
+    # standing still (no travel counted) is the no-progress rule's case, not this one's
+    det = StuckDetector(replace(rule, belly_force=1e3), period=0.05)  # rules 1-2 blind
+    for k in range(80):
+        f = np.zeros(18)
+        f[9] = 20.0
+        assert det.update(0.0025 * k, 0.0, _reading(f, t=0.05 * k), 0.0) is None
+
+
+def test_contact_dwell_without_belly_sensors_reads_the_estimated_loads():
+    from snakeshape.estimation.loads import LoadEstimate
+
+    rule = StuckRule(window=1.0, contact_dwell=0.15, belly_share=1.0)  # rule 4 silent
+
+    def est(f):  # the servos' estimate puts the load where it is
+        return LoadEstimate(f, np.full(10, 4.0), np.ones(10, bool), 1.0, 1.0)
+
+    reps = _dwell_run(rule, lambda k, x: 12, sensors=False, loads=est)
+    assert reps and (reps[0][1].points[0].front_wheel, reps[0][1].points[0].rear_wheel) == (5, 6)
+    # without belly sensors and without loads the rule has nothing to read
+    assert _dwell_run(rule, lambda k, x: 12, sensors=False) == []
+
+
+def test_contact_dwell_must_be_finite_and_not_negative():
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(SnakeshapeError, match="contact_dwell"):
+            StuckRule(contact_dwell=bad)

@@ -75,6 +75,7 @@ def test_bad_scenarios(tmp_path, text, needle):
     [
         ("[autonomy.rule]\nwindow = 6.0\nwindw = 2.0\n", "autonomy.rule: unknown key(s) ['windw']"),
         ("[autonomy.rule]\nwindow = '6'\n", "autonomy.rule.window must be a number"),
+        ("[autonomy.rule]\ncontact_dwell = -1\n", "autonomy.rule.contact_dwell = -1 is outside"),
         ("[autonomy.planner.local]\ngain = 10.0\nk = 1\n", "autonomy.planner.local: unknown key"),
         ("[autonomy.planner]\nspans = [2]\n", "autonomy.planner.spans[0] = 2 is outside"),
         ("[autonomy.planner]\nbase = {}\n", "autonomy.planner: unknown key(s) ['base']"),
@@ -95,13 +96,14 @@ def test_autonomy_parsed_into_settings(tmp_path):
     sc = _scenario(
         tmp_path,
         "[terrain]\nkind = 'step-field'\nseed = 3\n[autonomy]\nmethod = 'paper'\n"
-        "[autonomy.rule]\nwindow = 5.0\n[autonomy.planner]\nspans = [4]\n"
+        "[autonomy.rule]\nwindow = 5.0\ncontact_dwell = 0.2\n[autonomy.planner]\nspans = [4]\n"
         "[autonomy.planner.local]\nT = 8.0\nweights = [1.0, 0.5, 2.0]\n"
         "[autonomy.operator]\nlane = 0.1\n",
     )
     a = sc.autonomy
     assert isinstance(a, AutonomySettings) and a.method == "paper"
-    assert a.rule.window == 5.0 and a.planner.spans == (4,) and a.operator.lane == 0.1
+    assert a.rule.window == 5.0 and a.rule.contact_dwell == 0.2
+    assert a.planner.spans == (4,) and a.operator.lane == 0.1
     assert a.planner.base.T == 8.0 and a.planner.base.weights.a2 == 0.5
     assert a.time_limit == AutonomySettings().time_limit  # defaults from the dataclass
     assert sc.terrain_params["seed"] == 3

@@ -40,9 +40,18 @@ per period; every field run's belief has them), the rule also reads:
    tracks in the period (its progress measured, not counted from the wheels) is not
    reported while the estimated travel over the window reaches ``progress_ratio``.
 
-Without loads, the rule is 1-3; without belly sensors there, the wheels' saturation
-alone (a stall against a wall) and a report carries no stuck points (stuck, location
-unknown).
+5. **Contact dwell** (``contact_dwell`` > 0; off by default, measured in
+   docs/stuck-detection.md, "0.15"): the front-most link whose underside carries more
+   than ``belly_force`` (belly sensors where the robot has them, else the estimated
+   loads' mean over ``share_window``) stays the same link while the estimated travel
+   and the commanded travel both grow by ``contact_dwell`` m. Over a static obstacle
+   moving on by that much would have slid the contact back along the belly; a contact
+   that stays put says the travel was the wheels' spin, whatever the odometry counts.
+   The report's evidence is the dwell's span (the supervisor takes that travel back).
+
+Without loads, the rule is 1-3 (and 5 with belly sensors); without belly sensors
+there, the wheels' saturation alone (a stall against a wall) and a report carries no
+stuck points (stuck, location unknown).
 """
 
 from __future__ import annotations
@@ -82,6 +91,9 @@ class StuckRule:
     #: (ratio below ``progress_ratio``); off by default, measured in
     #: docs/stuck-detection.md, "0.14"
     progress_gate: bool = False
+    #: [m] the contact dwell (rule 5): the front-most loaded link unchanged while the
+    #: estimated travel grows by this much reads as spinning wheels (0: off)
+    contact_dwell: float = 0.0
 
     def __post_init__(self) -> None:
         for f in ("window", "progress_ratio", "belly_force", "saturation_level",
@@ -92,6 +104,8 @@ class StuckRule:
             raise SnakeshapeError(
                 "progress_ratio must be < 1, saturation_level ≤ 1 and belly_share ≤ 1"
             )
+        if not (math.isfinite(self.contact_dwell) and self.contact_dwell >= 0.0):
+            raise SnakeshapeError(f"contact_dwell must be ≥ 0 m, got {self.contact_dwell}")
 
 
 class StuckPoint(NamedTuple):
@@ -168,6 +182,10 @@ class StuckDetector:
         self._res = np.zeros(self._ns)
         self._belly: np.ndarray | None = None
         self._k = 0  # loads seen since the last reset
+        # rule 5: the front-most loaded link and the time, estimated and commanded travel
+        # at which it became the front-most (-1: no loaded link)
+        self._dwell_link = -1
+        self._dwell_from = (0.0, 0.0, 0.0)
         # the rule's score (estimated loads): the window's median belly share where the
         # slip and fit conditions hold, 0 where they do not, NaN before a full window
         self.statistic = math.nan
@@ -179,6 +197,34 @@ class StuckDetector:
         self._share[:] = np.nan
         self._k = 0
         self.statistic = math.nan
+        self._dwell_link = -1
+
+    def _dwell(self, commanded: float, measured: float, reading: Reading) -> StuckReport | None:
+        """Rule 5: the front-most loaded link has not moved while the travel grew."""
+        r = self.rule
+        if r.contact_dwell <= 0.0:
+            return None
+        sensed = reading.belly_forces
+        if sensed is not None:
+            forces = np.asarray(sensed, dtype=float)
+        elif self._belly is not None and self._k >= self._ns:
+            forces = np.mean(self._belly, axis=0)
+        else:
+            self._dwell_link = -1
+            return None
+        loaded = np.flatnonzero(forces > r.belly_force)
+        front = int(loaded[0]) if loaded.size else -1
+        if front < 0 or front != self._dwell_link:
+            self._dwell_link = front
+            self._dwell_from = (reading.time, commanded, measured)
+            return None
+        t0, c0, m0 = self._dwell_from
+        if commanded - c0 < r.contact_dwell or measured - m0 < r.contact_dwell:
+            return None
+        self._dwell_link = -1  # one report per dwell
+        points = locate_stuck_points(forces, r.belly_force)
+        ratio = (measured - m0) / (commanded - c0)
+        return StuckReport(reading.time, points, float(ratio), math.nan, False, reading.time - t0)
 
     def _track_loads(self, loads: LoadEstimate, sensed: np.ndarray | None = None) -> None:
         if self._belly is None:
@@ -216,6 +262,19 @@ class StuckDetector:
         """Feed cumulative commanded and measured (estimated) travel [m], the head's
         estimated roll [rad] and the period's estimated contact loads (None: rules 1-3
         only); returns a report when stuck (see module doc)."""
+        rep = self._rules(commanded, measured, reading, roll, loads)
+        dwell = self._dwell(commanded, measured, reading)
+        return rep if rep is not None else dwell
+
+    def _rules(
+        self,
+        commanded: float,
+        measured: float,
+        reading: Reading,
+        roll: float,
+        loads: LoadEstimate | None,
+    ) -> StuckReport | None:
+        """Rules 1-4 (see module doc)."""
         r = self.rule
         self._cmd.append(commanded)
         self._meas.append(measured)

@@ -298,6 +298,7 @@ BOUNDS: dict[str, Bound] = {
     "StuckRule.share_window": _b(0.05, 600.0, "s"),
     "StuckRule.slip_ratio": _b(0.0, 100.0),
     "StuckRule.fit_residual": _b(1e-3, 1e6),
+    "StuckRule.contact_dwell": _b(0.0, 10.0, "m"),
     "PlannerSettings.spans": _b(3, 40, max_items=20),
     "PlannerSettings.heights": _b(1e-3, 2.0, "m", max_items=20),
     "PlannerSettings.min_clearance": _b(1e-4, 2.0, "m"),
