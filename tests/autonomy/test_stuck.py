@@ -264,18 +264,19 @@ def test_contact_dwell_reads_a_contact_that_stays_put_as_spin():
         assert det.update(0.0025 * k, 0.0, _reading(f, t=0.05 * k), 0.0) is None
 
 
-def test_contact_dwell_without_belly_sensors_reads_the_estimated_loads():
+def test_contact_dwell_needs_belly_sensors():
+    """Estimated loads do not feed rule 5: a phantom load that rides with its link on
+    flat ground must not read as spin (rule 4, high-centring, reads the estimate)."""
     from snakeshape.estimation.loads import LoadEstimate
 
     rule = StuckRule(window=1.0, contact_dwell=0.15, belly_share=1.0)  # rule 4 silent
 
-    def est(f):  # the servos' estimate puts the load where it is
+    def est(f):  # the servos' estimate: a load that stays on link 12
         return LoadEstimate(f, np.full(10, 4.0), np.ones(10, bool), 1.0, 1.0)
 
-    reps = _dwell_run(rule, lambda k, x: 12, sensors=False, loads=est)
-    assert reps and (reps[0][1].points[0].front_wheel, reps[0][1].points[0].rear_wheel) == (5, 6)
-    # without belly sensors and without loads the rule has nothing to read
+    assert _dwell_run(rule, lambda k, x: 12, sensors=False, loads=est) == []
     assert _dwell_run(rule, lambda k, x: 12, sensors=False) == []
+    assert _dwell_run(rule, lambda k, x: 12, loads=est)  # the belly sensors feel it
 
 
 def test_contact_dwell_must_be_finite_and_not_negative():

@@ -40,18 +40,19 @@ per period; every field run's belief has them), the rule also reads:
    tracks in the period (its progress measured, not counted from the wheels) is not
    reported while the estimated travel over the window reaches ``progress_ratio``.
 
-5. **Contact dwell** (``contact_dwell`` > 0; off by default, measured in
-   docs/stuck-detection.md, "0.15"): the front-most link whose underside carries more
-   than ``belly_force`` (belly sensors where the robot has them, else the estimated
-   loads' mean over ``share_window``) stays the same link while the estimated travel
-   and the commanded travel both grow by ``contact_dwell`` m. Over a static obstacle
-   moving on by that much would have slid the contact back along the belly; a contact
-   that stays put says the travel was the wheels' spin, whatever the odometry counts.
-   The report's evidence is the dwell's span (the supervisor takes that travel back).
+5. **Contact dwell** (belly sensors only; ``contact_dwell`` > 0, 0.15 m by default,
+   measured in docs/stuck-detection.md, "0.15"): the front-most link whose belly
+   sensor reads more than ``belly_force`` stays the same link while the estimated
+   travel and the commanded travel both grow by ``contact_dwell`` m. Over a static
+   obstacle, moving on by that much would have slid the contact back along the belly;
+   a contact that stays put says the travel was the wheels' spin, whatever the
+   odometry counts. The report's evidence is the dwell's span (the supervisor takes
+   that travel back). Estimated loads do not feed it: an estimate's bias rides with
+   its link as the body drives (a phantom load on flat ground would read as spin).
 
-Without loads, the rule is 1-3 (and 5 with belly sensors); without belly sensors
-there, the wheels' saturation alone (a stall against a wall) and a report carries no
-stuck points (stuck, location unknown).
+Without loads, the rule is 1-3 and 5; without belly sensors there, the wheels'
+saturation alone (a stall against a wall) and a report carries no stuck points
+(stuck, location unknown).
 """
 
 from __future__ import annotations
@@ -91,9 +92,9 @@ class StuckRule:
     #: (ratio below ``progress_ratio``); off by default, measured in
     #: docs/stuck-detection.md, "0.14"
     progress_gate: bool = False
-    #: [m] the contact dwell (rule 5): the front-most loaded link unchanged while the
-    #: estimated travel grows by this much reads as spinning wheels (0: off)
-    contact_dwell: float = 0.0
+    #: [m] the contact dwell (rule 5, belly sensors only): the front-most loaded link
+    #: unchanged while the estimated travel grows by this much reads as spin (0: off)
+    contact_dwell: float = 0.15
 
     def __post_init__(self) -> None:
         for f in ("window", "progress_ratio", "belly_force", "saturation_level",
@@ -205,13 +206,9 @@ class StuckDetector:
         if r.contact_dwell <= 0.0:
             return None
         sensed = reading.belly_forces
-        if sensed is not None:
-            forces = np.asarray(sensed, dtype=float)
-        elif self._belly is not None and self._k >= self._ns:
-            forces = np.mean(self._belly, axis=0)
-        else:
-            self._dwell_link = -1
+        if sensed is None:  # an estimated load's bias rides with its link: no evidence
             return None
+        forces = np.asarray(sensed, dtype=float)
         loaded = np.flatnonzero(forces > r.belly_force)
         front = int(loaded[0]) if loaded.size else -1
         if front < 0 or front != self._dwell_link:
