@@ -258,7 +258,7 @@ class StuckDetector:
     ) -> StuckReport | None:
         """Feed cumulative commanded and measured (estimated) travel [m], the head's
         estimated roll [rad] and the period's estimated contact loads (None: rules 1-3
-        only); returns a report when stuck (see module doc)."""
+        and 5 only); returns a report when stuck (see module doc)."""
         rep = self._rules(commanded, measured, reading, roll, loads)
         dwell = self._dwell(commanded, measured, reading)
         return rep if rep is not None else dwell
