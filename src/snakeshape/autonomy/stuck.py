@@ -64,7 +64,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from snakeshape.errors import SnakeshapeError, require_positive
+from snakeshape.errors import SnakeshapeError, require_finite, require_positive
 from snakeshape.estimation.loads import LoadEstimate
 from snakeshape.interface import Reading
 
@@ -105,7 +105,8 @@ class StuckRule:
             raise SnakeshapeError(
                 "progress_ratio must be < 1, saturation_level ≤ 1 and belly_share ≤ 1"
             )
-        if not (math.isfinite(self.contact_dwell) and self.contact_dwell >= 0.0):
+        require_finite("contact_dwell", self.contact_dwell)
+        if self.contact_dwell < 0.0:
             raise SnakeshapeError(f"contact_dwell must be ≥ 0 m, got {self.contact_dwell}")
 
 
@@ -187,6 +188,8 @@ class StuckDetector:
         # at which it became the front-most (-1: no loaded link)
         self._dwell_link = -1
         self._dwell_from = (0.0, 0.0, 0.0)
+        # links loaded now (no per-period allocation)
+        self._dwell_mask: np.ndarray = np.zeros(0, dtype=bool)
         # the rule's score (estimated loads): the window's median belly share where the
         # slip and fit conditions hold, 0 where they do not, NaN before a full window
         self.statistic = math.nan
@@ -209,8 +212,10 @@ class StuckDetector:
         if sensed is None:  # an estimated load's bias rides with its link: no evidence
             return None
         forces = np.asarray(sensed, dtype=float)
-        loaded = np.flatnonzero(forces > r.belly_force)
-        front = int(loaded[0]) if loaded.size else -1
+        if self._dwell_mask.shape != forces.shape:
+            self._dwell_mask = np.zeros(forces.shape, dtype=bool)
+        loaded = np.greater(forces, r.belly_force, out=self._dwell_mask)
+        front = int(np.argmax(loaded)) if loaded.any() else -1
         if front < 0 or front != self._dwell_link:
             self._dwell_link = front
             self._dwell_from = (reading.time, commanded, measured)
