@@ -394,7 +394,8 @@ def _stat(values: list[float | None]) -> dict[str, float] | None:
 
 def detection_summary(rs: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The stuck detector against the ground-truth labels over a method's trials: recall
-    and precision over all episodes and alarms (95 % Wilson intervals), detection delay,
+    and precision over all episodes and alarms (95 % Wilson intervals), the recall over
+    episodes lasting at least the grace and the false alarms with a free belly, detection delay,
     location within one link, and the summed ROC bins (``observers.stuck_labels``)."""
     det: list[dict[str, Any]] = [r["stuck_detection"] for r in rs if r.get("stuck_detection")]
     if not det:
@@ -403,6 +404,9 @@ def detection_summary(rs: list[dict[str, Any]]) -> dict[str, Any] | None:
     detected = sum(d["detected"] for d in det)
     alarms = sum(d["alarms"] for d in det)
     true_alarms = sum(d["true_alarms"] for d in det)
+    long = sum(d.get("episodes_long", 0) for d in det)
+    long_detected = sum(d.get("detected_long", 0) for d in det)
+    belly_free = sum(d.get("false_alarms_belly_free", 0) for d in det)
     delays = [x for d in det for x in d["delays_s"]]
     loc = [x for d in det for x in d["location_errors_links"]]
     roc: list[dict[str, Any]] = [d["roc"] for d in det if d.get("roc")]
@@ -414,6 +418,8 @@ def detection_summary(rs: list[dict[str, Any]]) -> dict[str, Any] | None:
     return {
         "recall": rate(detected, episodes),
         "precision": rate(true_alarms, alarms),
+        "recall_long_episodes": rate(long_detected, long),
+        "false_alarms_belly_free": rate(belly_free, alarms - true_alarms),
         "delay_s": _stat(list(delays)),
         "located_within_one_link": rate(sum(1 for e in loc if e <= 1), len(loc)),
         "roc": {"bins": roc[0]["bins"], "pos": np.sum([r["pos"] for r in roc], axis=0).tolist(),

@@ -11,10 +11,14 @@ sees it). Per control period:
   since the start of that window (an episode starts there, not before the drive).
   Periods outside shape shift (recovery, righting) are not labelled.
 * **Alarms.** The driver's ``stuck`` events (its detector's reports).
-* **Episodes.** Maximal runs of labelled periods. An alarm inside an episode, or at
-  most ``grace`` s after its end, detects it (delay: from the episode's start);
-  every other alarm is false. Recall: detected episodes / episodes; precision: true
-  alarms / alarms.
+* **Episodes.** Maximal runs of labelled periods; a run whose window reaches back
+  into the previous episode (a one-period break in the label) continues it. An alarm
+  inside an episode, or at most ``grace`` s after its end, detects it (delay: from
+  the episode's start); every other alarm is false. Recall: detected episodes /
+  episodes; precision: true alarms / alarms.
+* **Breakdown.** Episodes lasting at least ``grace`` s (``episodes_long``, of them
+  ``detected_long``), and false alarms raised while nothing pressed on the belly
+  (``false_alarms_belly_free``): what the figures above are made of.
 * **Location.** At a true alarm, the error in links between each true contact
   cluster (links pressing with more than ``label_force`` N) and the nearest link the
   detector reported, over the clusters.
@@ -75,6 +79,7 @@ class StuckEvaluation:
         self.episodes: list[list[float]] = []  # [start, end, delay or NaN]
         self._open = False
         self.alarms: list[tuple[float, bool]] = []  # (t, true)
+        self.false_belly_free = 0  # false alarms with nothing pressing on the belly
         self.location_errors: list[int] = []
         self._n_events = 0
         self._pos = np.zeros(len(ROC_BINS) - 1, dtype=int)
@@ -126,7 +131,11 @@ class StuckEvaluation:
             self.labelled += 1
             if not self._open:
                 start = t - (len(self._x) - 1) * self.period  # stuck since the window began
-                self.episodes.append([start, t, math.nan])
+                last = self.episodes[-1] if self.episodes else None
+                if last is not None and start <= last[1] + self.period + 1e-9:
+                    pass  # its window reaches back into the last episode: the same one
+                else:
+                    self.episodes.append([start, t, math.nan])
                 self._open = True
             self.episodes[-1][1] = t
         else:
@@ -144,6 +153,7 @@ class StuckEvaluation:
             ep = self._episode_at(float(e.t))
             self.alarms.append((float(e.t), ep is not None))
             if ep is None:
+                self.false_belly_free += int(float(np.sum(belly)) <= self.label_force)
                 continue
             if math.isnan(ep[2]):
                 ep[2] = max(0.0, float(e.t) - ep[0])
@@ -168,6 +178,7 @@ class StuckEvaluation:
             return {}
         delays = [ep[2] for ep in self.episodes if not math.isnan(ep[2])]
         n_true = sum(1 for _, ok in self.alarms if ok)
+        long = [ep for ep in self.episodes if ep[1] - ep[0] >= self.grace - 1e-9]
         return {
             "episodes": len(self.episodes),
             "detected": len(delays),
@@ -176,6 +187,9 @@ class StuckEvaluation:
             "recall": len(delays) / len(self.episodes) if self.episodes else None,
             "precision": n_true / len(self.alarms) if self.alarms else None,
             "delays_s": [round(d, 3) for d in delays],
+            "episodes_long": len(long),
+            "detected_long": sum(1 for ep in long if not math.isnan(ep[2])),
+            "false_alarms_belly_free": self.false_belly_free,
             "location_errors_links": list(self.location_errors),
             "labelled_periods": self.labelled,
             "periods": self.periods,
