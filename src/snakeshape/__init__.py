@@ -86,7 +86,7 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_EXPORTS))
 
 
-__version__ = "0.15.0"
+__version__ = "0.16.0"
 
 __all__ = [
     "Cause",
