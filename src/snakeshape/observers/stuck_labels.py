@@ -12,9 +12,9 @@ sees it). Per control period:
   Periods outside shape shift (recovery, righting) are not labelled.
 * **Alarms.** The driver's ``stuck`` events (its detector's reports).
 * **Episodes.** Maximal runs of labelled periods; a run whose window reaches back
-  into the previous episode (a one-period break in the label) continues it. An alarm
-  inside an episode, or at most ``grace`` s after its end, detects it (delay: from
-  the episode's start); every other alarm is false. Recall: detected episodes /
+  to the previous episode (starts at most one period after its end: a brief break in
+  the label) continues it. An alarm inside an episode, or at most ``grace`` s after
+  its end, detects it (delay: from the episode's start); every other alarm is false. Recall: detected episodes /
   episodes; precision: true alarms / alarms.
 * **Breakdown.** Episodes lasting at least ``grace`` s (``episodes_long``, of them
   ``detected_long``), and false alarms raised while nothing pressed on the belly
@@ -133,7 +133,7 @@ class StuckEvaluation:
                 start = t - (len(self._x) - 1) * self.period  # stuck since the window began
                 last = self.episodes[-1] if self.episodes else None
                 if last is not None and start <= last[1] + self.period + 1e-9:
-                    pass  # its window reaches back into the last episode: the same one
+                    pass  # its window reaches back to the last episode: the same one
                 else:
                     self.episodes.append([start, t, math.nan])
                 self._open = True
