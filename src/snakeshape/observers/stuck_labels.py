@@ -14,8 +14,8 @@ sees it). Per control period:
 * **Episodes.** Maximal runs of labelled periods; a run whose window reaches back
   to the previous episode (starts at most one period after its end: a brief break in
   the label) continues it. An alarm inside an episode, or at most ``grace`` s after
-  its end, detects it (delay: from the episode's start); every other alarm is false. Recall: detected episodes /
-  episodes; precision: true alarms / alarms.
+  its end, detects it (delay: from the episode's start); every other alarm is
+  false. Recall: detected episodes / episodes; precision: true alarms / alarms.
 * **Breakdown.** Episodes lasting at least ``grace`` s (``episodes_long``, of them
   ``detected_long``), and false alarms raised while nothing pressed on the belly
   (``false_alarms_belly_free``): what the figures above are made of.
