@@ -131,10 +131,8 @@ class StuckEvaluation:
             self.labelled += 1
             if not self._open:
                 start = t - (len(self._x) - 1) * self.period  # stuck since the window began
-                last = self.episodes[-1] if self.episodes else None
-                if last is not None and start <= last[1] + self.period + 1e-9:
-                    pass  # its window reaches back to the last episode: the same one
-                else:
+                # a window that reaches back to the last episode continues it
+                if not self.episodes or start > self.episodes[-1][1] + self.period + 1e-9:
                     self.episodes.append([start, t, math.nan])
                 self._open = True
             self.episodes[-1][1] = t
