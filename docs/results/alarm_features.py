@@ -8,12 +8,13 @@ of the report and how many stuck points it named. Each alarm is judged against t
 ground-truth labels (``observers.stuck_labels``; evaluation only), and the twin's belly
 force at the alarm says whether anything pressed on the belly at all. Printed: the
 features' quantiles for true and for false alarms, and how many of each a stricter slip
-gate would have let through at that moment (a static count: in a closed loop a
-stricter gate also changes what happens next).
+gate (traction ratio) or fit gate (statics residual) would have let through at that
+moment (a static count: in a closed loop a stricter gate also changes what happens
+next); ``--list`` prints every false alarm.
 
 Run: ``python docs/results/alarm_features.py [--family belly-random] [--belly-sensors
-off] [--seeds 50] [--workers 2] [--gates 0.5,0.6,0.7]`` (50 seeds of belly-random:
-about 2 min on two cores; 20 of valley-field: about 4 min).
+off] [--seeds 50] [--workers 2] [--gates 0.5,0.6,0.7] [--fit-gates 3,2,1.5] [--list]``
+(50 seeds of belly-random: about 2 min on two cores; 20 of valley-field: about 4 min).
 """
 
 from __future__ import annotations
@@ -61,8 +62,9 @@ class _Alarms:
                 continue
             rep = driver.episodes[-1].report
             belly = float(np.sum(self._twin.true_belly_forces()))
+            free = float(belly <= self.labels.label_force)
             self.rows.append({"t": e.t, **snap, "progress": float(rep.progress_ratio),
-                              "points": float(len(rep.points)), "belly_N": belly})  # fmt: skip
+                              "points": float(len(rep.points)), "belly_free": free})  # fmt: skip
         self._n = len(events)
 
 
@@ -94,13 +96,15 @@ def run(job: tuple[str, bool, int]) -> list[dict[str, float]]:
 def main() -> None:
     ap = field_arguments(__doc__, seeds=50)
     ap.add_argument("--gates", default="0.5,0.6,0.7", help="slip gates to count against")
+    ap.add_argument("--fit-gates", default="3.0,2.0,1.5", help="fit gates to count against")
+    ap.add_argument("--list", action="store_true", help="print every false alarm")
     a = ap.parse_args()
     rows = [r for rs in pooled(run, field_jobs(a), a.workers) for r in rs]
     print(f"{a.family} (belly sensors {a.belly_sensors}), tuning seeds 0-{a.seeds - 1}, "
           f"automatic planning: {len(rows)} alarms")  # fmt: skip
     for name, ok in (("true", 1.0), ("false", 0.0)):
         sel = [r for r in rows if r["true"] == ok]
-        free = sum(r["belly_N"] <= 4.0 for r in sel)
+        free = int(sum(r["belly_free"] for r in sel))
         print(f"  {name} alarms: {len(sel)} ({free} with nothing pressing on the belly)")
         for f in FEATURES:
             v = np.array([r[f] for r in sel], dtype=float)
@@ -111,6 +115,16 @@ def main() -> None:
         t = sum(r["slip"] >= g for r in rows if r["true"] == 1.0)
         f = sum(r["slip"] >= g for r in rows if r["true"] == 0.0)
         print(f"  slip gate {g:.2f}: {t} true and {f} false alarms pass")
+    for g in (float(x) for x in a.fit_gates.split(",")):
+        t = sum(r["residual"] <= g for r in rows if r["true"] == 1.0)
+        f = sum(r["residual"] <= g for r in rows if r["true"] == 0.0)
+        print(f"  fit gate {g:.2f}: {t} true and {f} false alarms pass")
+    if a.list:
+        print("  false alarms (seed, time [s], belly free, window features):")
+        for r in rows:
+            if r["true"] == 0.0:
+                f = "  ".join(f"{k} {r[k]:.2f}" for k in FEATURES)
+                print(f"    {int(r['seed']):3d} {r['t']:6.2f}  {int(r['belly_free'])}  {f}")
 
 
 if __name__ == "__main__":
